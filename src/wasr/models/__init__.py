@@ -1,0 +1,9 @@
+"""The model family: blocks, encoders, decoders, the registry and checkpoints."""
+
+from .checkpoints import CheckpointError, read_state_dict, save_weights
+from .config import ModelConfig
+from .registry import build_model, fitting_models, get_config, list_models, load_weights
+from .wasr import WaSR
+
+__all__ = ["CheckpointError", "ModelConfig", "WaSR", "build_model", "fitting_models",
+           "get_config", "list_models", "load_weights", "read_state_dict", "save_weights"]

@@ -1,0 +1,149 @@
+"""Reading and writing weights safely, and explaining checkpoints that do not fit.
+
+Reads: a published ``.pth`` (a state dict, or a dict with it under ``model``), a
+Lightning checkpoint (``state_dict`` with the network under ``model.``), and the
+``.safetensors`` files :func:`save_weights` writes. ``.pth`` files are opened with
+``torch.load(weights_only=True)``: nothing but tensors and plain containers is
+unpickled.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import zipfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import torch
+from safetensors import safe_open
+from safetensors.torch import save_file
+from torch import nn
+
+from .config import ModelConfig
+
+_PREFIXES = ("module.", "model.")  # DDP wrappers, the LightningModule's attribute
+_LISTED = 6  # how many keys an explanation names per kind of problem
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file cannot be read, or does not fit the model it is loaded into."""
+
+
+def _is_safetensors(path: Path) -> bool:
+    with open(path, "rb") as f:
+        head = f.read(9)
+    return len(head) == 9 and head[8:9] == b"{"
+
+
+def _is_torch_file(path: Path) -> bool:
+    """A ``torch.save`` file: a zip archive, or the legacy format (a pickle, protocol 2+)."""
+    with open(path, "rb") as f:
+        head = f.read(2)
+    return zipfile.is_zipfile(path) or head[:1] == b"\x80"
+
+
+def _strip_prefixes(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    stripped = True
+    while stripped and state:
+        stripped = False
+        for prefix in _PREFIXES:
+            if all(k.startswith(prefix) for k in state):
+                state = {k[len(prefix):]: v for k, v in state.items()}
+                stripped = True
+    return state
+
+
+def _unwrap(obj: object, path: Path) -> dict[str, torch.Tensor]:
+    if isinstance(obj, Mapping):
+        for key in ("state_dict", "model"):  # Lightning, then published/torchvision recipes
+            if isinstance(obj.get(key), Mapping):
+                obj = obj[key]
+                break
+    if not isinstance(obj, Mapping) or not obj:
+        raise CheckpointError(f"{path}: holds no state dict (expected a mapping of "
+                              "parameter names to tensors, or one under 'model' or 'state_dict')")
+    bad = [k for k, v in obj.items() if not isinstance(v, torch.Tensor)]
+    if bad:
+        raise CheckpointError(f"{path}: entries that are not tensors: {', '.join(map(str, bad[:_LISTED]))}")
+    return _strip_prefixes(dict(obj))
+
+
+def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
+    """Return ``(state_dict, metadata)`` of a checkpoint file; metadata is empty for ``.pth``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: checkpoint file not found")
+    if _is_safetensors(path):
+        try:
+            with safe_open(str(path), framework="pt", device="cpu") as f:
+                metadata = dict(f.metadata() or {})
+                state = {k: f.get_tensor(k) for k in f.keys()}
+        except Exception as e:  # safetensors raises its own error types
+            raise CheckpointError(f"{path}: not a readable safetensors file ({e})") from e
+        return _unwrap(state, path), metadata
+    if not _is_torch_file(path):
+        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint "
+                              "(neither a torch.save zip archive nor a safetensors file)")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(
+            f"{path}: refused to load: the file holds Python objects besides tensors, and "
+            f"unpickling an untrusted file can run code ({first})") from e
+    except Exception as e:
+        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint ({e})") from e
+    return _unwrap(obj, path), {}
+
+
+def _shape(t: torch.Tensor) -> str:
+    return "x".join(map(str, t.shape)) or "scalar"
+
+
+def layout_problems(expected: Mapping[str, torch.Tensor], found: Mapping[str, torch.Tensor]) -> list[str]:
+    """Describe how ``found`` differs from ``expected`` in keys and shapes; empty when it fits."""
+    missing = [k for k in expected if k not in found]
+    unexpected = [k for k in found if k not in expected]
+    shapes = [f"{k}: file {_shape(found[k])}, model {_shape(v)}"
+              for k, v in expected.items() if k in found and found[k].shape != v.shape]
+    problems = []
+    for label, items in (("missing keys", missing), ("unexpected keys", unexpected),
+                         ("shape mismatches", shapes)):
+        if items:
+            more = f", ... ({len(items) - _LISTED} more)" if len(items) > _LISTED else ""
+            problems.append(f"{label} ({len(items)}): {'; '.join(items[:_LISTED])}{more}")
+    return problems
+
+
+def load_strict(module: nn.Module, state: Mapping[str, torch.Tensor], source: str,
+                target: str, hint: Callable[[], str] | None = None) -> None:
+    """Load ``state`` into ``module`` only if every key and shape matches, else explain.
+
+    ``hint`` is called on a mismatch only, for advice appended to the error.
+    """
+    problems = layout_problems(module.state_dict(), state)
+    if problems:
+        lines = [f"{source} does not fit {target}:"] + [f"  {p}" for p in problems]
+        raise CheckpointError("\n".join(lines + ([hint()] if hint else [])))
+    module.load_state_dict(state, strict=True)
+
+
+def save_weights(model: nn.Module, path: str | os.PathLike) -> Path:
+    """Write ``model``'s weights and metadata as safetensors, atomically; return the path."""
+    config = getattr(model, "config", None)
+    if not isinstance(config, ModelConfig):
+        raise TypeError("save_weights needs a model made by wasr.build_model (it carries the "
+                        "architecture name and preprocessing written into the file)")
+    path = Path(path)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    metadata = {"format": "wasr", "format_version": "1", "architecture": config.name}
+    metadata.update({k: json.dumps(v) for k, v in config.to_dict().items() if k != "name"})
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        save_file(state, str(tmp), metadata=metadata)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

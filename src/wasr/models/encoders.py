@@ -1,0 +1,88 @@
+"""Dilated ResNet encoders (torchvision layout) with output stride 8.
+
+The encoder hands on four feature maps: ``skip1`` (layer1, stride 4), ``skip2``
+(layer2, stride 8), ``aux`` (layer3, stride 8, used by the separation loss) and
+``out`` (layer4, stride 8).
+"""
+
+from __future__ import annotations
+
+import torch
+import torchvision
+from torch import nn
+from torchvision.models.resnet import BasicBlock
+
+RESNETS = ("resnet18", "resnet34", "resnet50", "resnet101")
+
+# torchvision's ImageNet weights each backbone starts from. V1 is what
+# ``pretrained=True`` gave when the published WaSR was trained.
+IMAGENET_WEIGHTS = {
+    "resnet18": "ResNet18_Weights.IMAGENET1K_V1",
+    "resnet34": "ResNet34_Weights.IMAGENET1K_V1",
+    "resnet50": "ResNet50_Weights.IMAGENET1K_V1",
+    "resnet101": "ResNet101_Weights.IMAGENET1K_V1",
+}
+
+_STAGES = ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3", "layer4")
+
+
+def _dilate_basic_stage(stage: nn.Sequential, previous: int, dilation: int) -> None:
+    """Turn a strided stage of BasicBlocks into a dilated one, in place.
+
+    torchvision's ``replace_stride_with_dilation`` only supports Bottleneck; this
+    applies the same rule to BasicBlocks: the first block keeps the previous dilation
+    (with stride 1), the following blocks use the new one.
+    """
+    for index, block in enumerate(stage):
+        d = previous if index == 0 else dilation
+        for conv in (block.conv1, block.conv2):
+            conv.stride, conv.dilation, conv.padding = (1, 1), (d, d), (d, d)
+        if block.downsample is not None:
+            block.downsample[0].stride = (1, 1)
+
+
+def imagenet_state_dict(arch: str) -> dict[str, torch.Tensor]:
+    """torchvision's ImageNet weights of ``arch``: downloaded once, hash-checked, loaded safely.
+
+    torchvision's builders would unpickle the file fully; here it is read with
+    ``weights_only=True``. The file is cached under ``$TORCH_HOME/hub/checkpoints``.
+    """
+    weights = torchvision.models.get_weight(IMAGENET_WEIGHTS[arch])
+    return weights.get_state_dict(progress=True, check_hash=True, weights_only=True)
+
+
+def _torchvision_resnet(arch: str, imagenet: bool) -> nn.Module:
+    if arch not in RESNETS:
+        raise ValueError(f"unknown encoder {arch!r}; choose one of {', '.join(RESNETS)}")
+    builder = getattr(torchvision.models, arch)
+    if arch in ("resnet18", "resnet34"):
+        net = builder(weights=None)
+        _dilate_basic_stage(net.layer3, previous=1, dilation=2)
+        _dilate_basic_stage(net.layer4, previous=2, dilation=4)
+    else:
+        net = builder(weights=None, replace_stride_with_dilation=[False, True, True])
+    if imagenet:
+        net.load_state_dict(imagenet_state_dict(arch))
+    return net
+
+
+class ResNetEncoder(nn.Module):
+    """A torchvision ResNet without its classifier, dilated to output stride 8."""
+
+    def __init__(self, arch: str, imagenet: bool = False):
+        super().__init__()
+        net = _torchvision_resnet(arch, imagenet)
+        for name in _STAGES:
+            setattr(self, name, getattr(net, name))
+        self.arch = arch
+        wide = 1 if isinstance(net.layer1[0], BasicBlock) else 4
+        self.channels = {"skip1": 64 * wide, "skip2": 128 * wide,
+                         "aux": 256 * wide, "out": 512 * wide}
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
+        skip1 = self.layer1(x)
+        skip2 = self.layer2(skip1)
+        aux = self.layer3(skip2)
+        out = self.layer4(aux)
+        return {"skip1": skip1, "skip2": skip2, "aux": aux, "out": out}

@@ -1,0 +1,107 @@
+"""One registry of model names and one way to build them: :func:`build_model`."""
+
+from __future__ import annotations
+
+import difflib
+import fnmatch
+import os
+from collections.abc import Callable
+from functools import lru_cache
+
+import torch
+from torch import nn
+
+from .checkpoints import CheckpointError, layout_problems, load_strict, read_state_dict
+from .config import ModelConfig
+
+Builder = Callable[[ModelConfig, bool], nn.Module]  # (config, imagenet backbone) -> model
+_REGISTRY: dict[str, tuple[ModelConfig, Builder]] = {}
+
+
+def register_model(config: ModelConfig, builder: Builder) -> None:
+    """Add a model under ``config.name``; the builder gets the config and an ImageNet flag."""
+    if config.name in _REGISTRY:
+        raise ValueError(f"model {config.name!r} is registered already")
+    _REGISTRY[config.name] = (config, builder)
+
+
+def list_models(pattern: str = "*") -> list[str]:
+    """Names of the registered models matching a shell-style ``pattern``, in order."""
+    return [name for name in _REGISTRY if fnmatch.fnmatchcase(name, pattern)]
+
+
+def get_config(name: str) -> ModelConfig:
+    """The ``ModelConfig`` of a registered model name."""
+    if name not in _REGISTRY:
+        close = difflib.get_close_matches(name, list(_REGISTRY), n=3)
+        hint = f" Did you mean {', '.join(close)}?" if close else ""
+        raise ValueError(f"unknown model {name!r}.{hint} Models: {', '.join(_REGISTRY)}")
+    return _REGISTRY[name][0]
+
+
+@lru_cache(maxsize=None)
+def _layout(name: str) -> dict[str, torch.Tensor]:
+    """The state dict of a model built on the meta device (shapes only, no memory)."""
+    config, builder = _REGISTRY[name]
+    with torch.device("meta"):
+        return builder(config, False).state_dict()
+
+
+def fitting_models(state: dict[str, torch.Tensor]) -> list[str]:
+    """Registered models whose keys and shapes ``state`` matches exactly."""
+    keys = set(state)
+    return [name for name in _REGISTRY
+            if set(_layout(name)) == keys and not layout_problems(_layout(name), state)]
+
+
+def _fit_hint(path: os.PathLike | str, state: dict[str, torch.Tensor], metadata: dict[str, str]) -> str:
+    fits = fitting_models(state)
+    said = metadata.get("architecture")
+    lines = [f"The file says it holds {said!r}."] if said else []
+    if fits:
+        lines.append(f"The file fits {', '.join(fits)}: build_model({fits[0]!r}, weights={str(path)!r}).")
+    else:
+        lines.append("The file fits none of the registered models (wasr.list_models()).")
+    return "\n".join(lines)
+
+
+def load_weights(model: nn.Module, path: str | os.PathLike) -> dict[str, str]:
+    """Load a checkpoint into a registry model, strictly; return the file's metadata."""
+    state, metadata = read_state_dict(path)
+    load_strict(model, state, str(path), model.config.name,
+                hint=lambda: _fit_hint(path, state, metadata))
+    return metadata
+
+
+def load_backbone_weights(backbone: nn.Module, path: str | os.PathLike) -> None:
+    """Load encoder weights: a torchvision ResNet file (its ``fc`` is dropped) or ``backbone.*`` keys."""
+    state, _ = read_state_dict(path)
+    if any(k.startswith("backbone.") for k in state):
+        state = {k[len("backbone."):]: v for k, v in state.items() if k.startswith("backbone.")}
+    state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+    load_strict(backbone, state, str(path), f"the {backbone.arch} encoder")
+
+
+def build_model(name: str, weights: str | os.PathLike | None = None,
+                backbone_weights: str | os.PathLike | None = None) -> nn.Module:
+    """Build a registered model, optionally loading a checkpoint or encoder weights.
+
+    ``weights``: a published ``.pth``, a Lightning checkpoint of this project, or a
+    ``.safetensors`` file from :func:`wasr.save_weights`; loading is strict.
+    ``backbone_weights``: ``"imagenet"`` (torchvision's weights API) or a local file.
+    The model is returned in train mode, as PyTorch builds it; call ``.eval()`` to predict.
+    """
+    config = get_config(name)
+    if weights is not None and backbone_weights is not None:
+        raise ValueError("give weights (a whole checkpoint) or backbone_weights, not both")
+    imagenet = backbone_weights == "imagenet"
+    model = _REGISTRY[name][1](config, imagenet)
+    if backbone_weights is not None and not imagenet:
+        load_backbone_weights(model.backbone, backbone_weights)
+    if weights is not None:
+        load_weights(model, weights)
+    return model
+
+
+__all__ = ["CheckpointError", "build_model", "fitting_models", "get_config", "list_models",
+           "load_weights", "register_model"]

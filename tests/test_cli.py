@@ -1,0 +1,53 @@
+"""The command line, run as a user runs it."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+import wasr
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "wasr", *args], capture_output=True, text=True)
+
+
+def test_models_lists_names_and_parameter_counts():
+    result = run("models", "*_imu")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert [line.split()[0] for line in lines[1:]] == wasr.list_models("*_imu")
+    assert "84,563,636" in result.stdout and "wasr_resnet50 " not in result.stdout
+    script = Path(sys.executable).with_name("wasr")  # the installed console script
+    assert subprocess.run([str(script), "models", "*_imu"], capture_output=True,
+                          text=True).stdout == result.stdout
+
+
+def test_inspect_tells_which_model_a_checkpoint_fits(tmp_path):
+    path = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
+    result = run("inspect", str(path))
+    assert result.returncode == 0, result.stderr
+    assert "fits: wasr_resnet18\n" in result.stdout and "architecture: wasr_resnet18" in result.stdout
+    torch.save({"x": torch.zeros(1)}, tmp_path / "other.pth")
+    result = run("inspect", str(tmp_path / "other.pth"))
+    assert result.returncode == 1 and "fits none" in result.stdout
+    result = run("inspect", str(tmp_path / "absent.pth"))
+    assert result.returncode == 2 and "absent.pth: checkpoint file not found" in result.stderr
+
+
+def test_smoke_runs_a_model_on_a_generated_frame(tmp_path):
+    path = wasr.save_weights(wasr.build_model("wasr_resnet18_imu"), tmp_path / "w.safetensors")
+    result = run("smoke", "--model", "wasr_resnet18_imu", "--size", "160x96", "--weights", str(path))
+    assert result.returncode == 0, result.stderr
+    assert "logits         (1, 3, 24, 40)" in result.stdout
+    assert "aux            (1, 256, 12, 20)" in result.stdout
+    assert "ms per frame" in result.stdout
+
+
+def test_smoke_explains_a_bad_size():
+    result = run("smoke", "--size", "161x96")
+    assert result.returncode == 2
+    assert "multiples of 8" in result.stderr and "width of 160 or 168" in result.stderr
+    result = run("smoke", "--size", "big")
+    assert result.returncode == 2 and "WIDTHxHEIGHT" in result.stderr
