@@ -11,7 +11,7 @@ from safetensors import safe_open
 
 import wasr
 from wasr import CheckpointError
-from wasr.models import checkpoints
+from wasr import files
 from reference import seeded_state_dict
 
 LIGHT = "wasr_resnet18_imu"
@@ -55,11 +55,11 @@ def test_interrupted_save_keeps_the_previous_file(tmp_path, light_model, monkeyp
     target = tmp_path / "weights.safetensors"
     target.write_bytes(b"previous checkpoint")
 
-    def dies_half_way(tensors, filename, metadata=None):
-        Path(filename).write_bytes(b"half a file")
+    def dies_before_the_rename(source, destination):
+        assert Path(source).read_bytes()[8:9] == b"{"  # the new file was written in full
         raise OSError("disk full")
 
-    monkeypatch.setattr(checkpoints, "save_file", dies_half_way)
+    monkeypatch.setattr(files.os, "replace", dies_before_the_rename)
     with pytest.raises(OSError, match="disk full"):
         wasr.save_weights(light_model, target)
     assert target.read_bytes() == b"previous checkpoint"

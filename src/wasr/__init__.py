@@ -1,9 +1,33 @@
-"""wasr: WaSR maritime obstacle detection for unmanned surface vehicles."""
+"""wasr: WaSR maritime obstacle detection for unmanned surface vehicles.
 
-from .models import (CheckpointError, ModelConfig, build_model, get_config, list_models,
-                     load_weights, save_weights)
+The public API is re-exported here and imported on first use, so that tools which need no
+network (``wasr horizon``, ``wasr.geometry``) start without loading PyTorch.
+"""
+
+from importlib import import_module
 
 __version__ = "0.1.0"
 
-__all__ = ["CheckpointError", "ModelConfig", "build_model", "get_config", "list_models",
-           "load_weights", "save_weights", "__version__"]
+_EXPORTS = {
+    "CheckpointError": "wasr.models",
+    "ModelConfig": "wasr.models",
+    "build_model": "wasr.models",
+    "get_config": "wasr.models",
+    "list_models": "wasr.models",
+    "load_weights": "wasr.models",
+    "save_weights": "wasr.models",
+}
+
+__all__ = [*_EXPORTS, "__version__"]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'wasr' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

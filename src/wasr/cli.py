@@ -83,5 +83,67 @@ def smoke(model: str = typer.Option("wasr_resnet18_imu", help="registered model 
                + ("" if weights else " (untrained weights: the split means nothing yet)"))
 
 
+@app.command()
+def horizon(
+    source: Path = typer.Argument(..., help="a folder of frames, one image, or a video"),
+    calibration: Path = typer.Option(..., "--calibration", "-c",
+                                     help="OpenCV/MODS YAML (M1, D1), or YAML/JSON with fx, fy, cx, cy"),
+    imu_log: Optional[Path] = typer.Option(None, help="CSV timestamp,roll,pitch matched to frame times"),
+    mods_json: Optional[Path] = typer.Option(None, help="MODS mods.json with roll/pitch per frame"),
+    sequence: Optional[str] = typer.Option(None, help="MODS sequence folder (default: the folder above SOURCE)"),
+    roll: Optional[float] = typer.Option(None, help="fixed roll in degrees for every frame"),
+    pitch: Optional[float] = typer.Option(None, help="fixed pitch in degrees for every frame"),
+    imu_units: str = typer.Option("deg", help="units of the CSV log's angles: deg or rad"),
+    clock_offset: float = typer.Option(0.0, help="seconds added to frame times to reach the log's clock"),
+    frame_times: Optional[Path] = typer.Option(None, help="CSV frame,timestamp for a folder of frames"),
+    max_gap: float = typer.Option(1.0, help="longest IMU dropout (s) to interpolate across"),
+    roll_offset: float = typer.Option(0.0, help="mounting roll of the camera (deg), subtracted"),
+    pitch_offset: float = typer.Option(0.0, help="mounting pitch of the camera (deg), subtracted"),
+    mods_seq: Optional[int] = typer.Option(None, help="use the MODS toolkit's mounting offsets of seqNN"),
+    out: Optional[Path] = typer.Option(None, help="output folder (default: an 'imus' folder beside SOURCE)"),
+    overlay: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
+) -> None:
+    """Write 0/1 horizon masks (MaSTr1325 'imus' naming) from a calibration and IMU angles."""
+    from rich.progress import Progress
+
+    from .data.frames import FrameSource, read_frame_times
+    from .geometry import (ImuLog, Offsets, fixed_angles, load_calibration, logged_angles,
+                           mods_offsets, read_mods_angles, tabled_angles, write_horizon_masks)
+
+    given = [imu_log is not None, mods_json is not None, roll is not None or pitch is not None]
+    if sum(given) != 1:
+        _fail(ValueError("give the angles one way: --imu-log, --mods-json, or --roll and --pitch"))
+    if mods_seq is not None and (roll_offset or pitch_offset):
+        _fail(ValueError("--mods-seq sets the mounting offsets; do not also give --roll-offset/--pitch-offset"))
+    try:
+        camera = load_calibration(calibration)
+        frames = FrameSource(source, read_frame_times(frame_times) if frame_times else None)
+        if imu_log is not None:
+            angles = logged_angles(ImuLog.from_csv(imu_log, units=imu_units, max_gap_s=max_gap), clock_offset)
+        elif mods_json is not None:
+            name = sequence or source.resolve().parent.name
+            table = read_mods_angles(mods_json)
+            if name not in table:
+                raise ValueError(f"{mods_json}: no sequence {name!r} (give --sequence; it has "
+                                 f"{', '.join(sorted(table)[:5])}{', ...' if len(table) > 5 else ''})")
+            angles = tabled_angles(table[name], f"{mods_json} ({name})")
+        else:
+            angles = fixed_angles(roll or 0.0, pitch or 0.0)
+        offsets = mods_offsets(mods_seq) if mods_seq is not None else Offsets(roll_offset, pitch_offset)
+        target = out or (source.parent / "imus" if source.is_dir() else source.parent / f"{source.stem}_imus")
+        with Progress(transient=True) as bar:
+            task = bar.add_task("horizon masks", total=len(frames) or None)
+            run = write_horizon_masks(frames, camera, angles, target, offsets, overlay,
+                                      progress=lambda done, total: bar.update(task, completed=done))
+    except (ValueError, FileNotFoundError) as e:
+        _fail(e)
+    rolls = [r for _, r, _ in run.frames]
+    pitches = [p for _, _, p in run.frames]
+    typer.echo(f"wrote {len(run.frames)} masks to {run.out_dir}"
+               + (f" and overlays to {run.overlay_dir}" if run.overlay_dir else ""))
+    typer.echo(f"roll {min(rolls):.2f} to {max(rolls):.2f} deg, pitch {min(pitches):.2f} to "
+               f"{max(pitches):.2f} deg (after offsets {offsets.roll:.3f}, {offsets.pitch:.3f})")
+
+
 def main() -> None:
     app()

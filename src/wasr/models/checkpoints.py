@@ -18,9 +18,10 @@ from pathlib import Path
 
 import torch
 from safetensors import safe_open
-from safetensors.torch import save_file
+from safetensors.torch import save
 from torch import nn
 
+from ..files import write_bytes_atomic
 from .config import ModelConfig
 
 _PREFIXES = ("module.", "model.")  # DDP wrappers, the LightningModule's attribute
@@ -140,10 +141,4 @@ def save_weights(model: nn.Module, path: str | os.PathLike) -> Path:
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     metadata = {"format": "wasr", "format_version": "1", "architecture": config.name}
     metadata.update({k: json.dumps(v) for k, v in config.to_dict().items() if k != "name"})
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        save_file(state, str(tmp), metadata=metadata)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return write_bytes_atomic(path, save(state, metadata=metadata))

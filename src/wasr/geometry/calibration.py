@@ -1,0 +1,144 @@
+"""Camera calibration files: OpenCV FileStorage YAML (MODD2, MODS), plain YAML/JSON, ROS.
+
+Accepted layouts:
+
+- OpenCV FileStorage (``%YAML:1.0``) as MODD2 and MODS ship it: ``M1`` (K) and ``D1``
+  (distortion); ``camera_matrix`` / ``distortion_coefficients`` are read too, and the
+  image size from ``imageSize``, ``image_size`` or ``image_width`` + ``image_height``.
+- Plain YAML or JSON for your own camera: ``fx``, ``fy``, ``cx``, ``cy``, optional
+  ``distortion`` (OpenCV order k1, k2, p1, p2[, k3, ...]) and ``width`` + ``height``.
+- A ROS ``camera_info`` YAML: ``camera_matrix: {data: [...]}``, ``distortion_coefficients``,
+  ``image_width``, ``image_height``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .horizon import _as_distortion, _as_intrinsics, scale_intrinsics
+
+_K_KEYS = ("M1", "camera_matrix", "K")
+_D_KEYS = ("D1", "distortion_coefficients", "D")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Intrinsics ``K`` (3 x 3), OpenCV ``dist`` (or None) and the ``size`` (W, H) they are for."""
+
+    K: np.ndarray
+    dist: np.ndarray | None = None
+    size: tuple[int, int] | None = None
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "K", _as_intrinsics(self.K))
+        object.__setattr__(self, "dist", _as_distortion(self.dist))
+
+    def for_size(self, size: tuple[int, int]) -> "Calibration":
+        """This camera for images resized to ``size`` (W, H); the size must be known first."""
+        size = (int(size[0]), int(size[1]))
+        if self.size is None or self.size == size:
+            return self if self.size == size else Calibration(self.K, self.dist, size, self.source)
+        return Calibration(scale_intrinsics(self.K, self.size, size), self.dist, size, self.source)
+
+
+class CalibrationError(ValueError):
+    """A calibration file that cannot be read or lacks what is needed."""
+
+
+def _opencv_storage(path: Path) -> dict:
+    import cv2
+
+    try:
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as e:
+        raise CalibrationError(f"{path}: not a readable OpenCV FileStorage file ({e.err})") from None
+    try:
+        def node(name):
+            n = storage.getNode(name)
+            if n.empty() or n.isNone():
+                return None
+            if n.isSeq():
+                return [n.at(i).real() for i in range(n.size())]
+            if n.isMap():
+                return n.mat()
+            return n.real()
+
+        values = {key: node(key) for key in (*_K_KEYS, *_D_KEYS, "imageSize", "image_size",
+                                            "image_width", "image_height")}
+    finally:
+        storage.release()
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _text_mapping(path: Path, text: str) -> dict:
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            import yaml
+
+            data = yaml.safe_load(text)
+    except (json.JSONDecodeError, ValueError) as e:
+        raise CalibrationError(f"{path}: not valid JSON ({e})") from None
+    except Exception as e:  # yaml.YAMLError
+        raise CalibrationError(f"{path}: not valid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise CalibrationError(f"{path}: expected a mapping of calibration values, got {type(data).__name__}")
+    return data
+
+
+def _matrix(value, path: Path, name: str) -> np.ndarray:
+    if isinstance(value, dict):  # ROS style {rows, cols, data}
+        value = value.get("data")
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{path}: {name} is not a list of numbers") from None
+
+
+def _size(data: dict, path: Path) -> tuple[int, int] | None:
+    for key in ("imageSize", "image_size"):
+        if key in data:
+            value = np.asarray(data[key], dtype=np.float64).reshape(-1)
+            if value.size != 2:
+                raise CalibrationError(f"{path}: {key} must be [width, height]")
+            return int(value[0]), int(value[1])
+    for w_key, h_key in (("image_width", "image_height"), ("width", "height")):
+        if w_key in data and h_key in data:
+            return int(data[w_key]), int(data[h_key])
+    return None
+
+
+def load_calibration(path) -> Calibration:
+    """Read a calibration file (see the module docstring for the layouts)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: calibration file not found")
+    text = path.read_text(errors="replace")
+    data = _opencv_storage(path) if text.lstrip().startswith("%YAML") else _text_mapping(path, text)
+    if all(k in data for k in ("fx", "fy", "cx", "cy")):
+        try:
+            fx, fy, cx, cy = (float(data[k]) for k in ("fx", "fy", "cx", "cy"))
+        except (TypeError, ValueError):
+            raise CalibrationError(f"{path}: fx, fy, cx and cy must be numbers") from None
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    else:
+        key = next((k for k in _K_KEYS if k in data), None)
+        if key is None:
+            raise CalibrationError(f"{path}: no camera matrix: expected M1 (OpenCV/MODS), "
+                                   "camera_matrix (ROS) or fx, fy, cx, cy")
+        K = _matrix(data[key], path, key)
+        if K.size != 9:
+            raise CalibrationError(f"{path}: {key} has {K.size} values, a camera matrix has 9")
+        K = K.reshape(3, 3)
+    dist_key = next((k for k in ("distortion", *_D_KEYS) if k in data), None)
+    dist = _matrix(data[dist_key], path, dist_key).reshape(-1) if dist_key else None
+    try:
+        return Calibration(K, dist, _size(data, path), source=str(path))
+    except ValueError as e:
+        raise CalibrationError(f"{path}: {e}") from None

@@ -1,0 +1,68 @@
+"""Reading and writing images and masks, with errors that name the file.
+
+Writes are atomic (:func:`wasr.files.write_bytes_atomic`): an interrupted run never leaves
+a half-written image.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .files import write_bytes_atomic
+
+
+class ImageError(ValueError):
+    """A file that is not a readable image or mask."""
+
+
+def _read(path, flags) -> np.ndarray:
+    import cv2
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: image not found")
+    data = np.fromfile(path, dtype=np.uint8)
+    image = cv2.imdecode(data, flags) if data.size else None
+    if image is None:
+        raise ImageError(f"{path}: not a readable image (empty, corrupt or an unsupported format)")
+    return image
+
+
+def read_image(path) -> np.ndarray:
+    """An RGB uint8 array (H, W, 3); grey and 16-bit files are converted."""
+    import cv2
+
+    image = _read(path, cv2.IMREAD_COLOR)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_mask(path) -> np.ndarray:
+    """A single-channel uint8 label or 0/1 mask (H, W), read without any conversion."""
+    import cv2
+
+    mask = _read(path, cv2.IMREAD_UNCHANGED)
+    if mask.ndim != 2 or mask.dtype != np.uint8:
+        raise ImageError(f"{path}: a mask must be a single-channel 8-bit image, "
+                         f"got {mask.shape[2] if mask.ndim == 3 else 1} channel(s) of {mask.dtype}")
+    return mask
+
+
+def write_image(path, image: np.ndarray, quality: int = 95) -> Path:
+    """Write an RGB (H, W, 3) or single-channel (H, W) uint8 array; the suffix picks the format."""
+    import cv2
+
+    path = Path(path)
+    image = np.ascontiguousarray(image)
+    if image.dtype != np.uint8 or image.ndim not in (2, 3):
+        raise ValueError(f"{path}: expected a uint8 (H, W) or (H, W, 3) array, got {image.dtype} {image.shape}")
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if path.suffix.lower() in (".jpg", ".jpeg") else []
+    ok, encoded = cv2.imencode(path.suffix or ".png", image, params)
+    if not ok:
+        raise ValueError(f"{path}: OpenCV cannot write the format {path.suffix!r}")
+    write_bytes_atomic(path, encoded.tobytes())
+    return path
+

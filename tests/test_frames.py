@@ -1,0 +1,90 @@
+"""Image files and frame sources: folders, single images, videos; clear errors for bad files."""
+
+import cv2
+import numpy as np
+import pytest
+
+from wasr.data.frames import FrameSource, read_frame_times
+from wasr.imageio import ImageError, read_image, read_mask, write_image
+
+
+def gradient(w=64, h=48, shift=0):
+    x = np.linspace(0, 255, w, dtype=np.float32)[None, :, None]
+    y = np.linspace(0, 255, h, dtype=np.float32)[:, None, None]
+    return np.concatenate([np.broadcast_to(x, (h, w, 1)), np.broadcast_to(y, (h, w, 1)),
+                           np.full((h, w, 1), shift, np.float32)], axis=2).astype(np.uint8)
+
+
+def write_video(path, frames, fps=10.0):
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
+    for frame in frames:
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+def test_png_round_trip_keeps_rgb_order_and_values(tmp_path):
+    image = gradient()
+    path = write_image(tmp_path / "a.png", image)
+    assert np.array_equal(read_image(path), image)
+    mask = (image[..., 0] > 100).astype(np.uint8)
+    assert np.array_equal(read_mask(write_image(tmp_path / "m.png", mask)), mask)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "m.png"]  # no temporaries left
+
+
+def test_corrupt_and_missing_images_name_the_file(tmp_path):
+    (tmp_path / "broken.jpg").write_bytes(b"\xff\xd8\xff\xe0 not really a jpeg")
+    with pytest.raises(ImageError, match="broken.jpg: not a readable image"):
+        read_image(tmp_path / "broken.jpg")
+    (tmp_path / "empty.png").write_bytes(b"")
+    with pytest.raises(ImageError, match="empty.png: not a readable image"):
+        read_image(tmp_path / "empty.png")
+    with pytest.raises(FileNotFoundError, match="absent.png: image not found"):
+        read_image(tmp_path / "absent.png")
+
+
+def test_a_colour_file_is_not_a_mask(tmp_path):
+    write_image(tmp_path / "rgb.png", gradient())
+    with pytest.raises(ImageError, match="rgb.png: a mask must be a single-channel 8-bit image, got 3"):
+        read_mask(tmp_path / "rgb.png")
+
+
+def test_folder_frames_come_sorted_with_times_from_names(tmp_path):
+    for name in ("1700000000.50", "1700000000.00", "1700000000.25"):
+        write_image(tmp_path / f"{name}.jpg", gradient())
+    (tmp_path / "notes.txt").write_text("not a frame")
+    frames = list(FrameSource(tmp_path))
+    assert [f.name for f in frames] == ["1700000000.00", "1700000000.25", "1700000000.50"]
+    assert [f.time for f in frames] == [1700000000.0, 1700000000.25, 1700000000.5]
+    assert frames[0].image.shape == (48, 64, 3)
+
+
+def test_frame_times_file_overrides_names(tmp_path):
+    write_image(tmp_path / "frames" / "0001.jpg", gradient())
+    (tmp_path / "times.csv").write_text("frame,timestamp\n0001.jpg,12.5\n")
+    times = read_frame_times(tmp_path / "times.csv")
+    assert times == {"0001": 12.5}
+    assert next(iter(FrameSource(tmp_path / "frames", times))).time == 12.5
+    (tmp_path / "bad.csv").write_text("frame,timestamp\n0001.jpg,soon\n")
+    with pytest.raises(ValueError, match="bad.csv, line 2: expected 'frame,timestamp'"):
+        read_frame_times(tmp_path / "bad.csv")
+
+
+def test_video_frames_are_numbered_and_timed_by_the_frame_rate(tmp_path):
+    path = write_video(tmp_path / "clip.avi", [gradient(shift=40 * i) for i in range(5)], fps=4.0)
+    source = FrameSource(path)
+    frames = list(source)
+    assert len(source) == 5 and [f.name for f in frames] == ["00000", "00001", "00002", "00003", "00004"]
+    assert [f.time for f in frames] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert abs(int(frames[3].image[..., 2].mean()) - 120) < 12  # RGB order kept through the codec
+
+
+def test_bad_sources_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no images"):
+        FrameSource(tmp_path)
+    with pytest.raises(FileNotFoundError, match="no such folder, image or video"):
+        FrameSource(tmp_path / "missing")
+    (tmp_path / "junk.mp4").write_bytes(b"\x00" * 100)
+    with pytest.raises(ImageError, match="junk.mp4: not a readable video"):
+        FrameSource(tmp_path / "junk.mp4")

@@ -1,0 +1,122 @@
+"""`wasr horizon`, run as a user runs it, and the library call behind it."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from test_frames import gradient, write_video
+from wasr.geometry import Calibration, fixed_angles, horizon_mask, write_horizon_masks
+from wasr.data.frames import FrameSource
+from wasr.imageio import read_image, read_mask, write_image
+
+K_FULL = [[1012.5, 0.0, 641.3], [0.0, 1012.5, 472.8], [0.0, 0.0, 1.0]]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "wasr", "horizon", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+@pytest.fixture
+def calibration(tmp_path):
+    path = tmp_path / "camera.json"
+    path.write_text(json.dumps({"fx": 1012.5, "fy": 1012.5, "cx": 641.3, "cy": 472.8,
+                                "width": 1278, "height": 958}))
+    return path
+
+
+@pytest.fixture
+def frames(tmp_path):
+    folder = tmp_path / "seq" / "frames"
+    for i in range(3):
+        write_image(folder / f"{10.0 + i * 0.5:.2f}.jpg", gradient(128, 96, shift=50 * i))
+    return folder
+
+
+def expected(roll, pitch, size=(128, 96)):
+    K = Calibration(np.array(K_FULL), size=(1278, 958)).for_size(size).K
+    return horizon_mask(roll, pitch, K, size)
+
+
+def test_fixed_angles_write_mastr_style_masks_and_overlays(tmp_path, calibration, frames):
+    result = run(frames, "-c", calibration, "--roll", 4, "--pitch", -1.5, "--overlay", tmp_path / "check")
+    assert result.returncode == 0, result.stderr
+    masks = sorted((tmp_path / "seq" / "imus").iterdir())
+    assert [m.name for m in masks] == ["10.00.png", "10.50.png", "11.00.png"]
+    for path in masks:
+        mask = read_mask(path)
+        assert mask.shape == (96, 128) and set(np.unique(mask)) == {0, 1}
+        assert np.array_equal(mask, expected(4, -1.5))  # K scaled from 1278x958 to the frames
+    overlay = read_image(tmp_path / "check" / "10.50.jpg")
+    assert overlay.shape == (96, 128, 3)
+    assert np.abs(overlay.astype(int) - read_image(frames / "10.50.jpg")).max() > 100  # the line is drawn
+    assert "wrote 3 masks" in result.stdout
+
+
+def test_imu_log_is_interpolated_at_frame_times_with_offsets(tmp_path, calibration, frames):
+    log = tmp_path / "imu.csv"
+    log.write_text("timestamp,roll,pitch\n9.0,0,0\n11.0,8,-4\n")
+    out = tmp_path / "masks"
+    result = run(frames, "-c", calibration, "--imu-log", log, "--max-gap", 2, "--roll-offset", 1, "--pitch-offset", -1,
+                 "--out", out)
+    assert result.returncode == 0, result.stderr
+    # frame 10.50 s: roll 6, pitch -3 from the log; minus the offsets: 5, -2
+    assert np.array_equal(read_mask(out / "10.50.png"), expected(5.0, -2.0))
+    assert np.array_equal(read_mask(out / "10.00.png"), expected(3.0, -1.0))
+
+
+def test_video_frames_take_their_times_from_the_frame_rate(tmp_path, calibration):
+    video = write_video(tmp_path / "run.avi", [gradient(128, 96, shift=20 * i) for i in range(4)], fps=2.0)
+    log = tmp_path / "imu.csv"
+    log.write_text("timestamp,roll,pitch\n100.0,0,0\n102.0,-10,6\n")
+    result = run(video, "-c", calibration, "--imu-log", log, "--max-gap", 2, "--clock-offset", 100.0)
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "run_imus"
+    assert sorted(p.name for p in out.iterdir()) == ["00000.png", "00001.png", "00002.png", "00003.png"]
+    assert np.array_equal(read_mask(out / "00003.png"), expected(-7.5, 4.5))  # t = 1.5 s
+
+
+def test_mods_json_angles_by_sequence_folder(tmp_path, calibration):
+    folder = tmp_path / "sequences" / "kope100-00006790-00007090" / "frames"
+    write_image(folder / "00006790L.jpg", gradient(128, 96))
+    mods = tmp_path / "mods.json"
+    mods.write_text(json.dumps({"dataset": {"sequences": [{
+        "path": "/kope100-00006790-00007090/frames/", "num_frames": 1,
+        "frames": [{"image_file_name": "00006790L.jpg", "roll": 2.0, "pitch": 3.0}]}]}}))
+    result = run(folder, "-c", calibration, "--mods-json", mods, "--mods-seq", 1)
+    assert result.returncode == 0, result.stderr
+    mask = read_mask(folder.parent / "imus" / "00006790L.png")
+    offset_roll, offset_pitch = np.degrees(0.039), np.degrees(-0.073)
+    assert np.array_equal(mask, expected(2.0 - offset_roll, 3.0 - offset_pitch))
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], "give the angles one way"),
+    (["--roll", 1, "--imu-log", "x.csv"], "give the angles one way"),
+    (["--roll", 120], "roll of 120 degrees is beyond"),
+    (["--imu-log", "{log}"], "frame time 10.000 s is outside the IMU log"),
+])
+def test_bad_requests_fail_with_a_reason(tmp_path, calibration, frames, args, message):
+    log = tmp_path / "late.csv"
+    log.write_text("timestamp,roll,pitch\n50,0,0\n60,0,0\n")
+    args = [str(a).format(log=log) for a in args]
+    result = run(frames, "-c", calibration, *args)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_a_corrupt_frame_is_named_and_earlier_masks_are_kept(tmp_path, calibration, frames):
+    (frames / "10.75.jpg").write_bytes(b"garbage")
+    result = run(frames, "-c", calibration, "--roll", 0, "--pitch", 0)
+    assert result.returncode == 2 and "10.75.jpg: not a readable image" in result.stderr
+    assert sorted(p.name for p in (frames.parent / "imus").iterdir()) == ["10.00.png", "10.50.png"]
+
+
+def test_library_call_reports_progress_and_angles(tmp_path, frames):
+    seen = []
+    run_ = write_horizon_masks(FrameSource(frames), Calibration(np.array(K_FULL)), fixed_angles(1.0, 2.0),
+                               tmp_path / "out", progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(1, 3), (2, 3), (3, 3)]
+    assert run_.frames == [("10.00", 1.0, 2.0), ("10.50", 1.0, 2.0), ("11.00", 1.0, 2.0)]
