@@ -25,6 +25,7 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/horizon.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/synthetic.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -145,5 +145,65 @@ def horizon(
                f"{max(pitches):.2f} deg (after offsets {offsets.roll:.3f}, {offsets.pitch:.3f})")
 
 
+def _check_empty(out: Path, overwrite: bool) -> None:
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        _fail(ValueError(f"{out}: the folder is not empty; give --overwrite to write into it anyway"))
+
+
+@app.command()
+def synth(
+    layout: str = typer.Option(..., help="mastr, mods, lars or video"),
+    out: Path = typer.Option(..., help="output folder"),
+    frames: int = typer.Option(20, min=1, help="frames (per sequence for mods)"),
+    seed: int = typer.Option(0, help="same seed, same bytes"),
+    size: str = typer.Option("512x384", help="WIDTHxHEIGHT, e.g. 1278x958"),
+    sequences: int = typer.Option(2, min=1, help="MODS: how many sequences"),
+    fps: float = typer.Option(10.0, help="frame rate of sequences (mods, video)"),
+    overwrite: bool = typer.Option(False, help="write into a folder that is not empty"),
+) -> None:
+    """Generate synthetic maritime frames with full ground truth in a real dataset's layout."""
+    from rich.progress import Progress
+
+    from .data.synthetic import generate_scenes, generate_sequence
+    from .data.synthetic.writers import write_lars, write_mastr, write_mods, write_video
+
+    layouts = ("mastr", "mods", "lars", "video")
+    if layout not in layouts:
+        _fail(ValueError(f"--layout {layout!r}: choose one of {', '.join(layouts)}"))
+    _check_empty(out, overwrite)
+    size_wh = parse_size(size)
+    total = frames * (sequences if layout == "mods" else 1)
+    with Progress(transient=True) as bar:
+        task = bar.add_task(f"synthetic {layout}", total=total)
+        tick = lambda done: bar.update(task, completed=done)  # noqa: E731
+        if layout == "mastr":
+            write_mastr(generate_scenes(seed, frames, size_wh), out, progress=tick)
+        elif layout == "lars":
+            write_lars(generate_scenes(seed, frames, size_wh), out, progress=tick)
+        elif layout == "mods":
+            write_mods((generate_sequence(seed + k, frames, size_wh, fps) for k in range(sequences)), out,
+                       progress=tick)
+        else:
+            write_video(generate_sequence(seed, frames, size_wh, fps), out / "synthetic.mp4", fps, progress=tick)
+    typer.echo(f"wrote {total} {layout} frames ({size_wh[0]}x{size_wh[1]}, seed {seed}) to {out}")
+
+
+@app.command("synth-sheet")
+def synth_sheet(
+    out: Path = typer.Argument(Path("docs/synthetic_scenes.png"), help="PNG to write"),
+    frames: int = typer.Option(8, min=1, help="how many scenes"),
+    seed: int = typer.Option(1, help="generator seed"),
+) -> None:
+    """A contact sheet of generated frames beside their labels, boxes and water edges."""
+    from .data.synthetic import generate_scenes
+    from .imageio import write_image
+    from .viz import colorize, contact_sheet, draw_truth
+
+    pairs = [(f.image, draw_truth(colorize(f.labels), [o.bbox for o in f.obstacles], f.water_edges))
+             for f in generate_scenes(seed, frames)]
+    write_image(out, contact_sheet(pairs))
+    typer.echo(f"wrote {out} ({frames} scenes, seed {seed})")
+
+
 def main() -> None:
     app()

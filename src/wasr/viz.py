@@ -23,3 +23,40 @@ def horizon_overlay(image: np.ndarray, line: HorizonLine, mask: np.ndarray | Non
         thickness = max(1, round(min(w, h) / 250))
         cv2.line(out, (round(x0), round(y0)), (round(x1), round(y1)), color, thickness, cv2.LINE_AA)
     return out
+
+
+#: Class colours (RGB) of LaRS and the PyTorch WaSR: obstacle, water, sky; ignore drawn white.
+PALETTE = np.array([[247, 195, 37], [41, 167, 224], [90, 75, 164]], np.uint8)
+
+
+def colorize(labels: np.ndarray, ignore=(255, 255, 255)) -> np.ndarray:
+    """Class ids (0 obstacle, 1 water, 2 sky, anything else ignore) as an RGB picture."""
+    lut = np.tile(np.asarray(ignore, np.uint8), (256, 1))
+    lut[:3] = PALETTE
+    return lut[labels]
+
+
+def draw_truth(picture: np.ndarray, boxes, edges, box_color=(230, 20, 20), edge_color=(20, 200, 40)) -> np.ndarray:
+    """Boxes [x, y, w, h] and water-edge polylines (N x 2) drawn on a copy of ``picture``."""
+    import cv2
+
+    out = picture.copy()
+    for x, y, w, h in boxes:
+        cv2.rectangle(out, (int(x), int(y)), (int(x + w - 1), int(y + h - 1)), box_color, 1)
+    for edge in edges:
+        cv2.polylines(out, [np.round(edge).astype(np.int32).reshape(-1, 1, 2)], False, edge_color, 2)
+    return out
+
+
+def contact_sheet(pairs: list[tuple[np.ndarray, np.ndarray]], columns: int = 2, width: int = 256) -> np.ndarray:
+    """Side-by-side (frame, label picture) pairs, ``columns`` pairs per row, each scaled to ``width``."""
+    import cv2
+
+    tiles = []
+    for image, labels in pairs:
+        h = round(image.shape[0] * width / image.shape[1])
+        tiles.append(np.concatenate([cv2.resize(p, (width, h), interpolation=cv2.INTER_AREA) for p in (image, labels)], 1))
+    blank = np.full_like(tiles[0], 255)
+    rows = [np.concatenate(tiles[i:i + columns] + [blank] * (columns - len(tiles[i:i + columns])), 1)
+            for i in range(0, len(tiles), columns)]
+    return np.concatenate(rows, 0)

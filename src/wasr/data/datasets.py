@@ -1,0 +1,199 @@
+"""Datasets on disk: MaSTr1325, LaRS and MODS, checked as they are read.
+
+Items are dicts of NumPy arrays, so that training wraps them in tensors and evaluation
+uses them directly: ``image`` RGB uint8 (H, W, 3), ``labels`` uint8 (H, W) with
+0 obstacle, 1 water, 2 sky and ``IGNORE_INDEX`` (255) for pixels not to learn from,
+``imu`` uint8 0/1 (H, W) or None, ``name``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry.calibration import load_calibration
+from ..imageio import ImageError, read_image, read_mask
+
+IGNORE_INDEX = 255
+
+
+class DatasetError(ValueError):
+    """A dataset folder that does not have the expected layout or content."""
+
+
+def _read_list(path: Path) -> list[str]:
+    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    if not names:
+        raise DatasetError(f"{path}: the image list is empty")
+    return [Path(n).stem if Path(n).suffix.lower() in (".jpg", ".png", ".jpeg") else n for n in names]
+
+
+def _labels(path: Path, shape, known: dict[int, int], dataset: str) -> np.ndarray:
+    mask = read_mask(path)
+    if mask.shape != shape:
+        raise ImageError(f"{path}: the mask is {mask.shape[1]}x{mask.shape[0]} but its image is "
+                         f"{shape[1]}x{shape[0]}")
+    values = np.unique(mask)
+    unknown = [int(v) for v in values if int(v) not in known]
+    if unknown:
+        ids = ", ".join(f"{k} {v}" for k, v in _LABEL_NAMES[dataset].items())
+        raise ImageError(f"{path}: labels {', '.join(map(str, unknown))} are not {dataset} ids ({ids})")
+    lut = np.full(256, IGNORE_INDEX, np.uint8)
+    for source, target in known.items():
+        lut[source] = target
+    return lut[mask]
+
+
+_LABEL_NAMES = {"MaSTr1325": {0: "obstacle", 1: "water", 2: "sky", 4: "unknown"},
+                "LaRS": {0: "obstacle", 1: "water", 2: "sky", 255: "ignore"}}
+_MASTR_LABELS = {0: 0, 1: 1, 2: 2, 4: IGNORE_INDEX}
+_LARS_LABELS = {0: 0, 1: 1, 2: 2, 255: IGNORE_INDEX}
+
+
+def _imu(path: Path, shape) -> np.ndarray:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: IMU (horizon) mask not found; make one with `wasr horizon` "
+                                "or use a model without IMU")
+    mask = read_mask(path)
+    if mask.shape != shape:
+        raise ImageError(f"{path}: the IMU mask is {mask.shape[1]}x{mask.shape[0]} but its image is "
+                         f"{shape[1]}x{shape[0]}")
+    if not np.isin(mask, (0, 1, 255)).all():
+        raise ImageError(f"{path}: an IMU mask holds 0 and 1 (or 255), found {np.unique(mask)[:8].tolist()}")
+    return (mask > 0).view(np.uint8)
+
+
+class MaSTr1325:
+    """``root/images/NAME.jpg``, ``masks/NAMEm.png``, ``imus/NAME.png`` (optional), split lists.
+
+    ``split``: "train" or "val" (reads ``<split>_images.txt``), a path to a list file, or
+    None for every image.  ``imu=True`` requires the horizon masks.
+    """
+
+    def __init__(self, root, split: str | None = None, imu: bool = False, masks: bool = True):
+        self.root = Path(root)
+        self.image_dir, self.mask_dir, self.imu_dir = self.root / "images", self.root / "masks", self.root / "imus"
+        if not self.image_dir.is_dir():
+            raise DatasetError(f"{self.root}: not a MaSTr1325 folder (no images/ in it)")
+        if masks and not self.mask_dir.is_dir():
+            raise DatasetError(f"{self.root}: no masks/ folder (MaSTr1325 keeps NAMEm.png label masks there)")
+        if imu and not self.imu_dir.is_dir():
+            raise DatasetError(f"{self.root}: no imus/ folder of horizon masks; make them with `wasr horizon`")
+        if split is None:
+            self.names = sorted(p.stem for p in self.image_dir.glob("*.jpg"))
+        else:
+            listed = Path(split) if Path(split).suffix == ".txt" else self.root / f"{split}_images.txt"
+            if not listed.is_file():
+                raise DatasetError(f"{listed}: split list not found")
+            self.names = _read_list(listed)
+        missing = [n for n in self.names if not (self.image_dir / f"{n}.jpg").is_file()]
+        if missing:
+            raise DatasetError(f"{self.image_dir}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")
+        self.masks, self.imu = masks, imu
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, index: int) -> dict:
+        name = self.names[index]
+        image = read_image(self.image_dir / f"{name}.jpg")
+        item = {"name": name, "image": image, "labels": None, "imu": None}
+        if self.masks:
+            item["labels"] = _labels(self.mask_dir / f"{name}m.png", image.shape[:2], _MASTR_LABELS, "MaSTr1325")
+        if self.imu:
+            item["imu"] = _imu(self.imu_dir / f"{name}.png", image.shape[:2])
+        return item
+
+
+class LaRS:
+    """One LaRS split folder: ``image_list.txt``, ``images/``, ``semantic_masks/`` (and panoptic)."""
+
+    def __init__(self, root, masks: bool = True):
+        self.root = Path(root)
+        listed = self.root / "image_list.txt"
+        if not listed.is_file():
+            raise DatasetError(f"{self.root}: not a LaRS split folder (no image_list.txt)")
+        self.names = _read_list(listed)
+        if masks and not (self.root / "semantic_masks").is_dir():
+            raise DatasetError(f"{self.root}: no semantic_masks/ folder")
+        missing = [n for n in self.names if not (self.root / "images" / f"{n}.jpg").is_file()]
+        if missing:
+            raise DatasetError(f"{self.root / 'images'}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")
+        self.masks = masks
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, index: int) -> dict:
+        name = self.names[index]
+        image = read_image(self.root / "images" / f"{name}.jpg")
+        labels = None
+        if self.masks:
+            labels = _labels(self.root / "semantic_masks" / f"{name}.png", image.shape[:2], _LARS_LABELS, "LaRS")
+        return {"name": name, "image": image, "labels": labels, "imu": None}
+
+
+class MODS:
+    """The MODS benchmark: ``mods.json``, ``dextr_coverage.json``, ``sequences/<seq>/frames|imus``.
+
+    Items carry the raw IMU ``roll``/``pitch``, the ``obstacles`` and the ``water_edges``
+    (0-based N x 2 arrays; MODS stores 1-based vertices), the sequence folder and its
+    calibration (``calibration-<prefix>.yaml`` in ``calibration_dir``, by default
+    ``root/calibration``).
+    """
+
+    def __init__(self, root, calibration_dir=None):
+        self.root = Path(root)
+        path = self.root / "mods.json"
+        if not path.is_file():
+            raise DatasetError(f"{self.root}: not a MODS folder (no mods.json)")
+        try:
+            data = json.loads(path.read_text())
+            self.sequences = data["dataset"]["sequences"]
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise DatasetError(f"{path}: not a MODS annotation file ({e})") from None
+        coverage_path = self.root / "dextr_coverage.json"
+        self.coverage = json.loads(coverage_path.read_text())["sequences"] if coverage_path.is_file() else None
+        self.calibration_dir = Path(calibration_dir) if calibration_dir else self.root / "calibration"
+        self.index = []
+        self.calibrations = {}
+        for s, seq in enumerate(self.sequences):
+            folder = seq["path"].strip("/").split("/")[0]
+            frames_dir = self.root / "sequences" / folder / "frames"
+            if not frames_dir.is_dir():
+                raise DatasetError(f"{frames_dir}: sequence folder listed in mods.json is missing")
+            missing = [f["image_file_name"] for f in seq["frames"] if not (frames_dir / f["image_file_name"]).is_file()]
+            if missing:
+                raise DatasetError(f"{frames_dir}: {len(missing)} frames listed in mods.json are missing, "
+                                   f"e.g. {missing[0]}")
+            calibration = self.calibration_dir / f"calibration-{folder.split('-')[0]}.yaml"
+            if not calibration.is_file():
+                raise DatasetError(f"{calibration}: calibration of sequence {folder} not found "
+                                   "(give the calibration folder)")
+            self.calibrations[folder] = load_calibration(calibration)
+            self.index.extend((s, i) for i in range(len(seq["frames"])))
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, index: int) -> dict:
+        s, i = self.index[index]
+        seq = self.sequences[s]
+        frame = seq["frames"][i]
+        folder = seq["path"].strip("/").split("/")[0]
+        stem = Path(frame["image_file_name"]).stem
+        image = read_image(self.root / "sequences" / folder / "frames" / frame["image_file_name"])
+        imu_path = self.root / "sequences" / folder / "imus" / f"{stem}.png"
+        return {
+            "name": stem, "sequence": folder, "image": image, "labels": None,
+            "imu": _imu(imu_path, image.shape[:2]) if imu_path.is_file() else None,
+            "roll": frame["roll"], "pitch": frame["pitch"],
+            "exhaustive": bool(frame.get("exhaustive", 1)) and bool(seq.get("exhaustive", 1)),
+            "obstacles": frame["obstacles"],
+            "coverage": self.coverage[s]["frames"][i]["obstacles"] if self.coverage else None,
+            "water_edges": [np.stack([np.asarray(e["x_axis"], float), np.asarray(e["y_axis"], float)], 1) - 1
+                            for e in frame["water_edges"] if len(e["x_axis"])],
+            "calibration": self.calibrations[folder],
+        }

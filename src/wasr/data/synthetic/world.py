@@ -1,0 +1,229 @@
+"""The random world of a synthetic sequence: camera, motion, shore, buildings and obstacles.
+
+Everything random is drawn here, once per sequence, from one NumPy generator; rendering a
+frame at time t is then a pure function of the world, so the same seed gives the same
+bytes.  Distances are metres, angles degrees unless named ``_rad``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FACINGS = ("open sea", "coast", "harbour")
+MAX_ROLL_DEG = 8.0
+
+
+@dataclass
+class Thing:
+    """A floating obstacle: type (ship/person/other), shape kind, position and motion."""
+
+    type: str
+    kind: str
+    lateral: float  # metres to the right of the heading at t = 0
+    distance: float  # metres ahead at t = 0
+    velocity: tuple[float, float]  # (lateral, distance) metres per second
+    length: float  # apparent width in metres
+    height: float  # above the water, metres
+    colors: np.ndarray  # a few RGB colours (uint8)
+    draft: float = 0.0  # share of the shape hidden below the waterline
+    wake: bool = False
+
+
+@dataclass
+class Building:
+    azimuth: float  # degrees, left edge
+    width: float  # degrees
+    height: float  # metres
+    color: np.ndarray
+
+
+@dataclass
+class Pier:
+    lateral: float  # metres, left edge
+    width: float
+    length: float  # how far it reaches out from the shore toward the camera
+    deck: float  # deck height, metres
+    color: np.ndarray
+
+
+@dataclass
+class World:
+    size: tuple[int, int]
+    facing: str
+    f: float
+    cx: float
+    cy: float
+    camera_height: float
+    # motion: roll/pitch = base + amplitude * sin(2 pi t / period + phase); yaw drifts
+    roll_motion: tuple[float, float, float, float]
+    pitch_motion: tuple[float, float, float, float]
+    yaw_rate: float
+    speed: float
+    imu_offsets: tuple[float, float]  # mounting (roll, pitch) the IMU adds to the true angles
+    imu_noise: float
+    # appearance
+    sky_zenith: np.ndarray
+    sky_horizon: np.ndarray
+    haze_color: np.ndarray
+    haze_px: float
+    cloud_cover: float
+    water_far: np.ndarray
+    water_near: np.ndarray
+    waves: np.ndarray  # rows of (amplitude, wavenumber, direction_rad, omega, phase)
+    glitter_azimuth: float | None
+    land_color: np.ndarray
+    textures: dict = field(repr=False, default_factory=dict)
+    # the shore, sampled over azimuth -90..90 degrees (index = azimuth + 90, 0.25 degree steps)
+    shore_present: np.ndarray | None = None
+    shore_distance: np.ndarray | None = None
+    shore_height: np.ndarray | None = None
+    buildings: list[Building] = field(default_factory=list)
+    piers: list[Pier] = field(default_factory=list)
+    things: list[Thing] = field(default_factory=list)
+    foam: np.ndarray | None = None  # rows of (lateral, distance, radius)
+    exposure: float = 1.0
+    noise_seed: int = 0
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.f, 0.0, self.cx], [0.0, self.f, self.cy], [0.0, 0.0, 1.0]])
+
+    def angles(self, t: float) -> tuple[float, float]:
+        """True (roll, pitch) in degrees at time t."""
+        def wave(m):
+            base, amplitude, period, phase = m
+            return base + amplitude * math.sin(2 * math.pi * t / period + phase)
+        roll = float(np.clip(wave(self.roll_motion), -MAX_ROLL_DEG, MAX_ROLL_DEG))
+        return roll, wave(self.pitch_motion)
+
+
+def _smooth_profile(rng, n, cells, low, high):
+    """A smooth 1-D random profile of n samples between low and high."""
+    import cv2
+
+    coarse = rng.random((1, cells)).astype(np.float32)
+    profile = cv2.resize(coarse, (n, 1), interpolation=cv2.INTER_CUBIC)[0]
+    return low + (high - low) * np.clip(profile, 0, 1)
+
+
+def _color(rng, base, spread):
+    return np.clip(np.asarray(base) + rng.normal(0, spread, 3), 0, 255).astype(np.uint8)
+
+
+SHIP_COLORS = ([235, 235, 232], [40, 45, 60], [170, 30, 30], [30, 60, 140], [200, 200, 190], [60, 60, 60],
+               [230, 200, 60])
+BUOY_COLORS = ([220, 30, 25], [240, 200, 20], [20, 140, 60], [250, 120, 20])
+
+
+def _ship(rng, distance, lateral):
+    kind = rng.choice(["motorboat", "sailboat", "ship", "ferry"], p=[0.4, 0.25, 0.2, 0.15])
+    length = {"motorboat": rng.uniform(4, 12), "sailboat": rng.uniform(6, 14),
+              "ship": rng.uniform(25, 90), "ferry": rng.uniform(30, 70)}[kind]
+    height = {"motorboat": rng.uniform(1.5, 3), "sailboat": rng.uniform(8, 16),
+              "ship": rng.uniform(8, 20), "ferry": rng.uniform(8, 14)}[kind]
+    colors = np.array([SHIP_COLORS[i] for i in rng.choice(len(SHIP_COLORS), 3)], dtype=np.uint8)
+    speed = rng.uniform(0, 4) * rng.choice([-1, 1])
+    return Thing("ship", kind, lateral, distance, (speed, rng.normal(0, 0.5)), length, height, colors,
+                 wake=abs(speed) > 1.5 and kind != "ship")
+
+
+def _small(rng, distance, lateral):
+    kind = rng.choice(["swimmer", "paddler", "buoy", "log", "rock", "kayak"],
+                      p=[0.15, 0.1, 0.35, 0.15, 0.1, 0.15])
+    drift = (rng.normal(0, 0.3), rng.normal(0, 0.2))
+    if kind == "swimmer":
+        return Thing("person", kind, lateral, distance, drift, 0.25, 0.25, np.array([[205, 160, 130], [30, 30, 30]],
+                     np.uint8), draft=0.35)
+    if kind == "paddler":
+        return Thing("person", kind, lateral, distance, drift, 0.5, 1.8, np.array([[220, 90, 40], [240, 240, 240]],
+                     np.uint8))
+    if kind == "buoy":
+        color = np.array(BUOY_COLORS[rng.integers(len(BUOY_COLORS))], np.uint8)
+        return Thing("other", kind, lateral, distance, (0.0, 0.0), rng.uniform(0.5, 1.5), rng.uniform(0.6, 2.0),
+                     np.array([color, [40, 40, 40]], np.uint8))
+    if kind == "log":
+        return Thing("other", kind, lateral, distance, drift, rng.uniform(1.5, 5), 0.25,
+                     np.array([[90, 65, 40], [60, 45, 30]], np.uint8), draft=0.4)
+    if kind == "rock":
+        return Thing("other", kind, lateral, distance, (0.0, 0.0), rng.uniform(1, 4), rng.uniform(0.3, 1.2),
+                     np.array([[95, 95, 90], [60, 60, 58]], np.uint8), draft=0.2)
+    return Thing("other", kind, lateral, distance, drift, rng.uniform(2.5, 4.5), 0.5,
+                 np.array([[230, 200, 40], [200, 40, 30]], np.uint8)[rng.permutation(2)], draft=0.2)
+
+
+def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | None = None,
+               obstacles: bool | None = None) -> World:
+    """Draw a world.  ``facing`` and ``obstacles`` force those choices (for tests and demos)."""
+    import cv2
+
+    w, h = size
+    facing = facing or FACINGS[rng.choice(3, p=[0.3, 0.35, 0.35])]
+    hfov = math.radians(rng.uniform(50, 66))
+    f = (w / 2) / math.tan(hfov / 2)
+    overcast = rng.random() < 0.4
+    zenith = _color(rng, [150, 160, 170] if overcast else [70, 120, 200], 15)
+    horizon_sky = _color(rng, [200, 205, 210] if overcast else [185, 205, 225], 10)
+    haze = _color(rng, [205, 210, 215], 10)
+    water_far = _color(rng, [120, 140, 150] if overcast else [90, 130, 160], 15)
+    water_near = _color(rng, [40, 60, 70] if overcast else [25, 60, 85], 10)
+    n_waves = 4
+    waves = np.stack([rng.uniform(0.3, 1.0, n_waves) * rng.uniform(6, 18),  # shading amplitude (grey levels)
+                      2 * math.pi / rng.uniform(0.8, 6.0, n_waves),  # wavenumber (1/m)
+                      rng.uniform(-0.6, 0.6, n_waves) + math.pi / 2,  # direction, mostly toward the camera
+                      rng.uniform(0.5, 2.0, n_waves),
+                      rng.uniform(0, 2 * math.pi, n_waves)], axis=1)
+    world = World(
+        size=size, facing=facing, f=f, cx=(w - 1) / 2 + rng.normal(0, 0.01 * w),
+        cy=(h - 1) / 2 + rng.normal(0, 0.01 * h), camera_height=rng.uniform(0.7, 2.0),
+        roll_motion=(rng.normal(0, 1.5), rng.uniform(0.5, 4), rng.uniform(3, 8), rng.uniform(0, 2 * math.pi)),
+        pitch_motion=(rng.normal(0, 1.5), rng.uniform(0.2, 1.5), rng.uniform(2, 6), rng.uniform(0, 2 * math.pi)),
+        yaw_rate=rng.normal(0, 1.0), speed=rng.uniform(0, 4),
+        imu_offsets=(rng.normal(0, 2.0), rng.normal(0, 3.0)), imu_noise=0.15,
+        sky_zenith=zenith, sky_horizon=horizon_sky, haze_color=haze, haze_px=rng.uniform(0.01, 0.05) * h,
+        cloud_cover=rng.uniform(0.2, 0.9) if not overcast else rng.uniform(0.6, 1.0),
+        water_far=water_far, water_near=water_near, waves=waves,
+        glitter_azimuth=rng.uniform(-20, 20) if (not overcast and rng.random() < 0.5) else None,
+        land_color=_color(rng, [[70, 90, 55], [110, 100, 85], [120, 120, 115]][rng.integers(3)], 12),
+        exposure=rng.uniform(0.85, 1.15), noise_seed=int(rng.integers(2**31)),
+    )
+    # textures: noise fields indexed by azimuth so that they move with the boat's yaw
+    tex_w, tex_h = 1440, max(h, 256)
+    for name, cells in (("clouds", (6, 40)), ("clouds_fine", (24, 160)), ("land", (48, 360)),
+                        ("land_fine", (tex_h // 3, tex_w // 3))):
+        coarse = rng.random(cells).astype(np.float32)
+        world.textures[name] = cv2.resize(coarse, (tex_w, tex_h), interpolation=cv2.INTER_CUBIC)
+    n = 721  # azimuth samples, 0.25 degrees apart
+    if facing != "open sea":
+        near = facing == "harbour"
+        distance = _smooth_profile(rng, n, 12, *((40, 160) if near else (300, 2500)))
+        height = _smooth_profile(rng, n, 30, *((4, 25) if near else (8, 120)))
+        present = np.ones(n, bool)
+        if rng.random() < 0.6:  # land over part of the view only: open water beside it
+            cut = rng.uniform(-25, 25)
+            side = rng.choice([-1, 1])
+            present = side * (np.arange(n) / 4 - 90 - cut) > 0
+        world.shore_present, world.shore_distance, world.shore_height = present, distance, height
+        if near:
+            for _ in range(rng.integers(3, 12)):
+                world.buildings.append(Building(rng.uniform(-45, 40), rng.uniform(1.5, 8), rng.uniform(6, 25),
+                                                _color(rng, [[190, 180, 165], [150, 60, 45], [210, 210, 205],
+                                                             [90, 95, 100]][rng.integers(4)], 15)))
+            for _ in range(rng.integers(0, 3)):
+                world.piers.append(Pier(rng.uniform(-40, 30), rng.uniform(2, 5), rng.uniform(10, 30),
+                                        rng.uniform(0.6, 1.5), _color(rng, [120, 100, 80], 15)))
+    n_things = 0 if obstacles is False else int(rng.choice([0, 1, 2, 3, 4, 6, 8], p=[.12, .2, .2, .18, .12, .1, .08]))
+    if obstacles and n_things == 0:
+        n_things = 3
+    shore = np.median(world.shore_distance) if world.shore_distance is not None else 1500
+    for _ in range(n_things):
+        distance = math.exp(rng.uniform(math.log(8), math.log(min(shore * 0.9, 600))))
+        lateral = math.tan(math.radians(rng.uniform(-35, 35))) * distance
+        big = rng.random() < (0.45 if facing != "open sea" else 0.35)
+        world.things.append(_ship(rng, distance, lateral) if big else _small(rng, distance, lateral))
+    n_foam = int(rng.integers(0, 25))
+    world.foam = np.stack([rng.uniform(-60, 60, n_foam), rng.uniform(5, 120, n_foam),
+                           rng.uniform(0.3, 1.5, n_foam)], axis=1)
+    return world

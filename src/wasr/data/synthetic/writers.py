@@ -1,0 +1,221 @@
+"""Writing synthetic frames in the layouts of MaSTr1325, MODS, LaRS, and as a video.
+
+The layouts follow PROTOCOLS.md and the published tools: MaSTr1325 as the PyTorch WaSR
+reads it (``images/``, ``masks/NAMEm.png``, ``imus/``, image lists and dataset YAMLs),
+MODS as the MODS toolkit reads it (``mods.json``, ``dextr_coverage.json``,
+``sequences/<seq>/frames|imus``, ``calibration/calibration-<prefix>.yaml``, a sequence
+mapping), and a LaRS split (``image_list.txt``, ``images/``, ``semantic_masks/``,
+``panoptic_masks/``, ``panoptic_annotations.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+
+from ...files import write_bytes_atomic
+from ...imageio import write_image
+from .scene import IGNORE, SyntheticFrame
+
+Progress = Callable[[int], None] | None
+
+#: LaRS panoptic categories for the generator's kinds (PROTOCOLS.md, LaRS).
+LARS_CATEGORIES = {1: "static obstacle", 3: "water", 5: "sky", 11: "boat/ship", 12: "row boat",
+                   13: "paddle board", 14: "buoy", 15: "swimmer", 19: "other"}
+_LARS_KIND = {"motorboat": 11, "ship": 11, "ferry": 11, "sailboat": 11, "kayak": 12, "paddler": 13,
+              "buoy": 14, "swimmer": 15, "log": 19, "rock": 19}
+
+
+def _write_json(path: Path, data) -> None:
+    write_bytes_atomic(path, json.dumps(data, indent=1).encode())
+
+
+def _write_text(path: Path, lines: Iterable[str]) -> None:
+    write_bytes_atomic(path, "".join(f"{line}\n" for line in lines).encode())
+
+
+def write_calibration(path, K: np.ndarray, size: tuple[int, int], dist=None) -> Path:
+    """An OpenCV FileStorage YAML with M1 (K), D1 and imageSize, as MODS ships them."""
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    storage = cv2.FileStorage(str(temporary), cv2.FILE_STORAGE_WRITE)
+    storage.write("M1", np.asarray(K, np.float64))
+    storage.write("D1", np.zeros((1, 5)) if dist is None else np.asarray(dist, np.float64).reshape(1, -1))
+    storage.write("imageSize", np.array([[size[0], size[1]]], np.int32))
+    storage.release()
+    temporary.replace(path)
+    return path
+
+
+def _truth(frame: SyntheticFrame) -> dict:
+    return {"name": frame.name, "time": frame.time, "facing": frame.facing,
+            "roll": frame.roll, "pitch": frame.pitch, "imu_roll": frame.imu_roll, "imu_pitch": frame.imu_pitch,
+            "obstacles": [{"id": o.id, "type": o.type, "kind": o.kind, "bbox": o.bbox, "area": o.area,
+                           "distance": o.distance} for o in frame.obstacles],
+            "water_edges": [edge.tolist() for edge in frame.water_edges]}
+
+
+def write_mastr(frames: Iterable[SyntheticFrame], root, val_every: int = 5, progress: Progress = None) -> Path:
+    """MaSTr1325 layout; every ``val_every``-th frame goes to the validation list."""
+    root = Path(root)
+    names, truth = [], []
+    for count, frame in enumerate(frames, start=1):
+        write_image(root / "images" / f"{frame.name}.jpg", frame.image)
+        write_image(root / "masks" / f"{frame.name}m.png", frame.labels)
+        write_image(root / "imus" / f"{frame.name}.png", frame.horizon)
+        names.append(frame.name)
+        truth.append(_truth(frame) | {"K": frame.K.tolist(), "camera_height": frame.camera_height})
+        if progress:
+            progress(count)
+    val = names[val_every - 1::val_every] if val_every else []
+    train = [n for n in names if n not in set(val)]
+    _write_text(root / "train_images.txt", train)
+    _write_text(root / "val_images.txt", val)
+    for split in ("train", "val"):
+        _write_text(root / f"mastr1325_{split}.yaml", ["image_dir: images", "mask_dir: masks", "imu_dir: imus",
+                                                         f"image_list: {split}_images.txt"])
+    _write_json(root / "synthetic_truth.json", {"frames": truth})
+    return root
+
+
+def write_mods(sequences: Iterable[Iterable[SyntheticFrame]], root, progress: Progress = None) -> Path:
+    """MODS layout: one entry of ``sequences`` per sequence (an iterable of its frames)."""
+    root = Path(root)
+    seq_entries, coverage_entries, mapping, offsets = [], [], [], {}
+    done = 0
+    for number, frames in enumerate(sequences, start=1):
+        prefix = f"synth{number:02d}"
+        staging = root / "sequences" / f".{prefix}-writing"  # renamed once the frame range is known
+        entries, coverage, first, last = [], [], None, None
+        for frame in frames:
+            file = f"{frame.index:08d}L"
+            write_image(staging / "frames" / f"{file}.jpg", frame.image)
+            write_image(staging / "imus" / f"{file}.png", frame.horizon)
+            above = _share_above_edge(frame)
+            entries.append({
+                "id": len(entries), "image_file_name": f"{file}.jpg", "roll": frame.imu_roll,
+                "pitch": frame.imu_pitch, "exhaustive": 1,
+                "obstacles": [{"id": o.id, "bbox": o.bbox, "area": o.bbox[2] * o.bbox[3], "type": o.type}
+                              for o in frame.obstacles],
+                "water_edges": [{"x_axis": (edge[:, 0] + 1).tolist(), "y_axis": (edge[:, 1] + 1).tolist()}
+                                for edge in frame.water_edges],  # MODS vertices are 1-based
+            })
+            coverage.append({"obstacles": [{"id": o.id, "p_above_water_edge": above[o.id],
+                                            "expected_coverage": round(o.area / (o.bbox[2] * o.bbox[3]), 4)}
+                                           for o in frame.obstacles]})
+            first, last = first or frame, frame
+            done += 1
+            if progress:
+                progress(done)
+        if last is None:
+            raise ValueError(f"write_mods: sequence {number} has no frames")
+        name = f"{prefix}-{first.index:08d}-{last.index:08d}"
+        target = root / "sequences" / name
+        if target.exists():
+            shutil.rmtree(target)
+        staging.rename(target)
+        seq_entries.append({"id": number, "path": f"/{name}/frames/", "num_frames": len(entries),
+                            "exhaustive": 1, "frames": entries})
+        coverage_entries.append({"id": number, "frames": coverage})
+        mapping.append(f"{name} seq{number:02d}")
+        offsets[name] = {"roll": last.meta["imu_offsets"][0], "pitch": last.meta["imu_offsets"][1]}
+        write_calibration(root / "calibration" / f"calibration-{prefix}.yaml", last.K,
+                          (last.image.shape[1], last.image.shape[0]))
+    _write_json(root / "mods.json", {"dataset": {"name": "MODS (synthetic)", "num_seq": len(seq_entries),
+                                                 "sequences": seq_entries}})
+    _write_json(root / "dextr_coverage.json", {"sequences": coverage_entries})
+    _write_text(root / "sequence_mapping.txt", mapping)
+    _write_json(root / "imu_offsets.json", {"units": "degrees", "note": "IMU reading = true angle + offset",
+                                            "sequences": offsets})
+    return root
+
+
+def _share_above_edge(frame: SyntheticFrame) -> dict[int, float]:
+    """For each obstacle, the share of its box above the navigable water's edge."""
+    shares = {}
+    for o in frame.obstacles:
+        x, y, w, h = o.bbox
+        edge = frame.sea_edge[x:x + w]
+        edge = np.where(edge < 0, frame.image.shape[0], edge)
+        above = np.clip(edge - y, 0, h).sum()
+        shares[o.id] = round(float(above) / (w * h), 4)
+    return shares
+
+
+def write_lars(frames: Iterable[SyntheticFrame], root, progress: Progress = None) -> Path:
+    """One LaRS split: semantic masks (0/1/2, 255 ignore) and panoptic masks (R class, G*256+B instance)."""
+    root = Path(root)
+    names, images, annotations = [], [], []
+    for count, frame in enumerate(frames, start=1):
+        h, w = frame.semantic.shape
+        write_image(root / "images" / f"{frame.name}.jpg", frame.image)
+        semantic = frame.labels.copy()
+        semantic[semantic == IGNORE] = 255
+        write_image(root / "semantic_masks" / f"{frame.name}.png", semantic)
+        panoptic = np.zeros((h, w, 3), np.uint8)
+        panoptic[..., 0] = np.array([1, 3, 5, 0, 0], np.uint8)[frame.labels]
+        segments = [{"id": int(cls), "category_id": int(cls), "iscrowd": 0} for cls in (1, 3, 5)]
+        for o in frame.obstacles:
+            pixels = frame.instances == o.id
+            category = _LARS_KIND[o.kind]
+            panoptic[pixels, 0] = category
+            panoptic[pixels, 1] = o.id // 256
+            panoptic[pixels, 2] = o.id % 256
+            segments.append({"id": category * 65536 + o.id, "category_id": category, "bbox": o.bbox,
+                             "area": o.area, "iscrowd": 0, "instance": o.id})
+        write_image(root / "panoptic_masks" / f"{frame.name}.png", panoptic)
+        names.append(frame.name)
+        images.append({"id": len(images), "file_name": f"{frame.name}.jpg", "width": w, "height": h})
+        annotations.append({"image_id": len(annotations), "file_name": f"{frame.name}.png",
+                            "segments_info": segments})
+        if progress:
+            progress(count)
+    _write_text(root / "image_list.txt", names)
+    _write_json(root / "panoptic_annotations.json", {
+        "images": images, "annotations": annotations,
+        "categories": [{"id": k, "name": v, "isthing": int(k >= 11)} for k, v in LARS_CATEGORIES.items()]})
+    return root
+
+
+def write_video(frames: Iterable[SyntheticFrame], path, fps: float = 10.0, progress: Progress = None) -> Path:
+    """An MP4 of a sequence, with ``<stem>_imu.csv`` (raw IMU), ``<stem>_calibration.yaml`` and
+    ``<stem>_truth.json`` (true angles, mounting offsets, obstacles) beside it."""
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    writer, log, truth, last = None, ["timestamp,roll,pitch"], [], None
+    try:
+        for count, frame in enumerate(frames, start=1):
+            h, w = frame.image.shape[:2]
+            if writer is None:
+                writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                if not writer.isOpened():
+                    raise OSError(f"{path}: OpenCV cannot write MP4 video here")
+            writer.write(cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR))
+            log.append(f"{frame.time:.4f},{frame.imu_roll:.5f},{frame.imu_pitch:.5f}")
+            truth.append(_truth(frame))
+            last = frame
+            if progress:
+                progress(count)
+    finally:
+        if writer is not None:
+            writer.release()
+    if last is None:
+        raise ValueError("write_video got no frames")
+    temporary.replace(path)
+    _write_text(path.with_name(f"{path.stem}_imu.csv"), log)
+    write_calibration(path.with_name(f"{path.stem}_calibration.yaml"), last.K,
+                      (last.image.shape[1], last.image.shape[0]))
+    _write_json(path.with_name(f"{path.stem}_truth.json"), {
+        "fps": fps, "imu_offsets": {"roll": last.meta["imu_offsets"][0], "pitch": last.meta["imu_offsets"][1]},
+        "frames": truth})
+    return path

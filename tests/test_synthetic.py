@@ -1,0 +1,108 @@
+"""The synthetic scene generator: determinism, complete and consistent ground truth."""
+
+import numpy as np
+import pytest
+
+from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence
+from wasr.geometry import horizon_line, horizon_mask
+
+SMALL = (256, 192)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return list(generate_scenes(7, 16, SMALL))
+
+
+def test_same_seed_same_bytes_other_seed_other_frames():
+    a = [f.image.tobytes() + f.labels.tobytes() for f in generate_scenes(3, 3, SMALL)]
+    b = [f.image.tobytes() + f.labels.tobytes() for f in generate_scenes(3, 3, SMALL)]
+    c = [f.image.tobytes() for f in generate_scenes(4, 3, SMALL)]
+    assert a == b and a[0][:SMALL[0] * SMALL[1] * 3] != c[0]
+    s1 = [f.image.tobytes() for f in generate_sequence(3, 3, SMALL)]
+    assert s1 == [f.image.tobytes() for f in generate_sequence(3, 3, SMALL)]
+    # a frame depends on its seed and index only, not on how many frames are asked for
+    assert next(generate_scenes(3, 1, SMALL, start=2)).image.tobytes() == a[2][:SMALL[0] * SMALL[1] * 3]
+
+
+def test_frames_have_every_array_at_the_requested_size():
+    frame = next(generate_scenes(1, 1, (1278, 958)))
+    assert frame.image.shape == (958, 1278, 3) and frame.image.dtype == np.uint8
+    for array in (frame.labels, frame.semantic, frame.instances, frame.horizon):
+        assert array.shape == (958, 1278)
+    assert frame.sea_edge.shape == (1278,)
+
+
+def test_every_pixel_is_labelled_and_the_ignore_band_is_thin(scenes):
+    for f in scenes:
+        assert set(np.unique(f.semantic)) <= {0, 1, 2}
+        assert set(np.unique(f.labels)) <= {0, 1, 2, IGNORE}
+        band = f.labels == IGNORE
+        assert band.mean() < 0.05
+        assert (f.labels[~band] == f.semantic[~band]).all()
+        assert not band[f.instances > 0].any()  # obstacles are never blurred into the band
+
+
+def test_boxes_are_the_bounds_of_their_obstacle_pixels(scenes):
+    for f in scenes:
+        assert set(np.unique(f.instances)) - {0} == {o.id for o in f.obstacles}
+        for o in f.obstacles:
+            ys, xs = np.nonzero(f.instances == o.id)
+            x, y, w, h = o.bbox
+            assert (x, y, x + w - 1, y + h - 1) == (xs.min(), ys.min(), xs.max(), ys.max())
+            assert o.area == len(xs) and o.type in ("ship", "person", "other")
+            assert (f.semantic[ys, xs] == 0).all()
+
+
+def test_water_edges_run_along_water_below_land(scenes):
+    edges = 0
+    for f in scenes:
+        for edge in f.water_edges:
+            xs, ys = edge[:, 0].astype(int), edge[:, 1].astype(int)
+            assert (f.semantic[ys, xs] == 1).all() and (f.semantic[ys - 1, xs] == 0).all()
+            assert (f.instances[ys - 1, xs] == 0).all()
+            edges += 1
+        water_cols = f.sea_edge >= 0
+        assert (f.semantic[f.sea_edge[water_cols], np.nonzero(water_cols)[0]] == 1).all()
+    assert edges > 0
+
+
+def test_horizon_mask_is_the_geometry_of_the_frame_angles(scenes):
+    checked = 0
+    for f in scenes:
+        size = (f.image.shape[1], f.image.shape[0])
+        assert np.array_equal(f.horizon, horizon_mask(f.roll, f.pitch, f.K, size))
+        # where nothing stands on the horizon, the sky/water boundary is the horizon line
+        line = horizon_line(f.roll, f.pitch, f.K)
+        clear = np.nonzero(((f.semantic == 0).sum(0) == 0))[0]
+        for x in clear[::7]:
+            top = f.sea_edge[x]
+            assert abs(top - line.y_at(x)) <= 1.5, (f.name, x)
+            checked += 1
+    assert checked > 50
+
+
+def test_imu_reads_true_angles_plus_mounting_offsets_and_noise(scenes):
+    for f in scenes:
+        offset_roll, offset_pitch = f.meta["imu_offsets"]
+        assert abs(f.imu_roll - f.roll - offset_roll) < 0.8
+        assert abs(f.imu_pitch - f.pitch - offset_pitch) < 0.8
+
+
+def test_open_water_and_land_and_empty_frames_all_occur(scenes):
+    facings = {f.facing for f in scenes}
+    assert {"open sea", "harbour"} <= facings or {"open sea", "coast"} <= facings
+    assert any(not f.obstacles for f in scenes) and any(len(f.obstacles) >= 3 for f in scenes)
+    forced = next(generate_scenes(1, 1, SMALL, facing="harbour", obstacles=False))
+    assert forced.facing == "harbour" and not forced.obstacles and (forced.semantic == 0).any()
+
+
+def test_sequences_move_smoothly():
+    frames = list(generate_sequence(11, 6, SMALL, fps=10, facing="coast", obstacles=True))
+    rolls = np.array([f.roll for f in frames])
+    assert np.abs(np.diff(rolls)).max() < 1.0 and np.ptp(rolls) > 0  # the boat rolls, gently
+    step = np.abs(frames[1].image.astype(int) - frames[0].image.astype(int)).mean()
+    other = np.abs(next(generate_scenes(11, 1, SMALL)).image.astype(int) - frames[0].image.astype(int)).mean()
+    assert step < other / 2
+    times = [f.time for f in frames]
+    assert times == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
