@@ -1,0 +1,1 @@
+"""Training WaSR: losses, data, augmentation and the Lightning trainer."""
