@@ -26,6 +26,7 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/horizon.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/synthetic.py
+	$(BIN)/python benchmarks/training.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -205,5 +205,30 @@ def synth_sheet(
     typer.echo(f"wrote {out} ({frames} scenes, seed {seed})")
 
 
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def train(
+    ctx: typer.Context,
+    config: Optional[Path] = typer.Option(None, help="YAML recipe (see configs/); settings not in it keep defaults"),
+    resume: bool = typer.Option(False, help="continue the run in the config's output folder from its last checkpoint"),
+) -> None:
+    """Train or fine-tune WaSR; extra arguments override settings: optim.lr=1e-5 trainer.devices=2."""
+    from .data.datasets import DatasetError
+    from .training.config import load_config
+    from .training.trainer import train as run_training
+
+    try:
+        settings = load_config(config, ctx.args)
+        result = run_training(settings, resume=resume)
+    except (ValueError, FileNotFoundError, FileExistsError, ConnectionError, DatasetError) as e:
+        _fail(e)
+    if result.final_weights:
+        typer.echo(f"final weights   {result.final_weights}")
+    if result.best_weights:
+        typer.echo(f"best weights    {result.best_weights} (by validation obstacle IoU)")
+    shown = {k: v for k, v in result.metrics.items() if k.startswith("val/")}
+    for key, value in sorted(shown.items()):
+        typer.echo(f"{key:<18}{value:.4f}")
+
+
 def main() -> None:
     app()

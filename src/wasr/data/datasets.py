@@ -75,8 +75,10 @@ class MaSTr1325:
     def __init__(self, root, split: str | None = None, imu: bool = False, masks: bool = True):
         self.root = Path(root)
         self.image_dir, self.mask_dir, self.imu_dir = self.root / "images", self.root / "masks", self.root / "imus"
+        if self.root.suffix in (".yaml", ".yml"):  # the published recipe's dataset file
+            split = self._read_config(split)
         if not self.image_dir.is_dir():
-            raise DatasetError(f"{self.root}: not a MaSTr1325 folder (no images/ in it)")
+            raise DatasetError(f"{self.root}: not a MaSTr1325 folder (no {self.image_dir.name}/ in it)")
         if masks and not self.mask_dir.is_dir():
             raise DatasetError(f"{self.root}: no masks/ folder (MaSTr1325 keeps NAMEm.png label masks there)")
         if imu and not self.imu_dir.is_dir():
@@ -92,6 +94,23 @@ class MaSTr1325:
         if missing:
             raise DatasetError(f"{self.image_dir}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")
         self.masks, self.imu = masks, imu
+
+    def _read_config(self, split):
+        """``image_dir``, ``mask_dir``, ``imu_dir``, ``image_list``, relative to the YAML file."""
+        import yaml
+
+        if not self.root.is_file():
+            raise DatasetError(f"{self.root}: dataset file not found")
+        config = yaml.safe_load(self.root.read_text()) or {}
+        if "image_dir" not in config:
+            raise DatasetError(f"{self.root}: a MaSTr1325 dataset file names image_dir (and mask_dir, imu_dir, "
+                               "image_list)")
+        base = self.root.parent
+        self.image_dir = base / config["image_dir"]
+        self.mask_dir = base / config.get("mask_dir", "masks")
+        self.imu_dir = base / config.get("imu_dir", "imus")
+        self.root = base
+        return str(base / config["image_list"]) if "image_list" in config and split is None else split
 
     def __len__(self) -> int:
         return len(self.names)
@@ -197,3 +216,67 @@ class MODS:
                             for e in frame["water_edges"] if len(e["x_axis"])],
             "calibration": self.calibrations[folder],
         }
+
+
+class ImageFolder:
+    """Any tree of images with label masks beside it: ``mask_dir`` mirrors ``image_dir``.
+
+    The mask of ``image_dir/a/b.jpg`` is ``mask_dir/a/b<mask_suffix>.png`` (or ``b.png``);
+    labels 0 obstacle, 1 water, 2 sky, and 4 or 255 ignored.  ``imu_dir`` mirrors it with
+    0/1 horizon masks.
+    """
+
+    SUFFIXES = (".jpg", ".jpeg", ".png")
+
+    def __init__(self, image_dir, mask_dir=None, imu_dir=None, mask_suffix: str = "m"):
+        self.image_dir = Path(image_dir)
+        if not self.image_dir.is_dir():
+            raise DatasetError(f"{self.image_dir}: image folder not found")
+        self.files = sorted(p.relative_to(self.image_dir) for p in self.image_dir.rglob("*")
+                            if p.suffix.lower() in self.SUFFIXES)
+        if not self.files:
+            raise DatasetError(f"{self.image_dir}: no images in this folder tree")
+        self.mask_dir = Path(mask_dir) if mask_dir else None
+        self.imu_dir = Path(imu_dir) if imu_dir else None
+        self.mask_suffix = mask_suffix
+        self.names = [str(f.with_suffix("")) for f in self.files]
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def _mask_path(self, relative: Path) -> Path:
+        candidates = [self.mask_dir / relative.parent / f"{relative.stem}{self.mask_suffix}.png",
+                      self.mask_dir / relative.with_suffix(".png")]
+        found = next((c for c in candidates if c.is_file()), None)
+        if found is None:
+            raise FileNotFoundError(f"{self.image_dir / relative}: no label mask (looked for "
+                                    f"{' and '.join(str(c) for c in candidates)})")
+        return found
+
+    def __getitem__(self, index: int) -> dict:
+        relative = self.files[index]
+        image = read_image(self.image_dir / relative)
+        item = {"name": self.names[index], "image": image, "labels": None, "imu": None}
+        if self.mask_dir is not None:
+            path = self._mask_path(relative)
+            item["labels"] = _labels(path, image.shape[:2], _FOLDER_LABELS, "folder")
+        if self.imu_dir is not None:
+            item["imu"] = _imu(self.imu_dir / relative.with_suffix(".png"), image.shape[:2])
+        return item
+
+
+_LABEL_NAMES["folder"] = {0: "obstacle", 1: "water", 2: "sky", 4: "ignore", 255: "ignore"}
+_FOLDER_LABELS = {0: 0, 1: 1, 2: 2, 4: IGNORE_INDEX, 255: IGNORE_INDEX}
+
+
+def validate(dataset, progress=None) -> dict[int, str]:
+    """Read every item of ``dataset``; {index: what is wrong} for the bad ones (empty when all are good)."""
+    problems = {}
+    for index in range(len(dataset)):
+        try:
+            dataset[index]
+        except (ImageError, FileNotFoundError, DatasetError) as e:
+            problems[index] = str(e)
+        if progress:
+            progress(index + 1, len(dataset))
+    return problems

@@ -48,7 +48,13 @@ def imagenet_state_dict(arch: str) -> dict[str, torch.Tensor]:
     ``weights_only=True``. The file is cached under ``$TORCH_HOME/hub/checkpoints``.
     """
     weights = torchvision.models.get_weight(IMAGENET_WEIGHTS[arch])
-    return weights.get_state_dict(progress=True, check_hash=True, weights_only=True)
+    try:
+        return weights.get_state_dict(progress=True, check_hash=True, weights_only=True)
+    except OSError as e:  # URLError and socket errors are OSErrors
+        raise ConnectionError(
+            f"could not download torchvision's ImageNet weights for {arch} ({weights.url}: {e}). "
+            "Give backbone_weights a local file (a torchvision ResNet state dict; in a training "
+            "config: model.backbone_weights: PATH) or None to start from random weights.") from None
 
 
 def _torchvision_resnet(arch: str, imagenet: bool) -> nn.Module:

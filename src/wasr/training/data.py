@@ -1,0 +1,154 @@
+"""Training data: datasets from the config, validated up front, augmented, in resumable order."""
+
+from __future__ import annotations
+
+import logging
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from ..data.datasets import LaRS, DatasetError, ImageFolder, MaSTr1325, validate
+from .augment import Augment, Sample, resize
+from .config import resolve
+
+log = logging.getLogger(__name__)
+
+MEAN = np.array([0.485, 0.456, 0.406], np.float32)
+STD = np.array([0.229, 0.224, 0.225], np.float32)
+
+
+def open_dataset(config: dict, entry: dict, imu: bool):
+    """A dataset from a ``data.train``/``data.val`` entry: format mastr, lars or folder."""
+    kind = entry.get("format", "mastr")
+    if kind == "mastr":
+        root = resolve(config, entry.get("root"))
+        if root is None:
+            raise DatasetError("data: give root (a MaSTr1325 folder or its dataset YAML)")
+        return MaSTr1325(root, entry.get("split"), imu=imu)
+    if kind == "lars":
+        return LaRS(resolve(config, entry.get("root")))
+    if kind == "folder":
+        return ImageFolder(resolve(config, entry.get("image_dir")), resolve(config, entry.get("mask_dir")),
+                           resolve(config, entry.get("imu_dir")) if imu else None,
+                           entry.get("mask_suffix", "m"))
+    raise DatasetError(f"data format {kind!r}: choose mastr, lars or folder")
+
+
+def checked(dataset, skip_bad: bool, what: str):
+    """Validate every file of ``dataset``; raise with all problems, or drop them when ``skip_bad``."""
+    problems = validate(dataset)
+    if not problems:
+        return dataset
+    listing = "\n".join(f"  {message}" for message in list(problems.values())[:50])
+    more = f"\n  ... and {len(problems) - 50} more" if len(problems) > 50 else ""
+    if not skip_bad:
+        raise DatasetError(f"the {what} set has {len(problems)} bad item(s) of {len(dataset)}:\n{listing}{more}\n"
+                           "Fix them, or train without them with data.skip_bad=true.")
+    log.warning("skipping %d bad item(s) of the %s set:\n%s%s", len(problems), what, listing, more)
+    keep = [i for i in range(len(dataset)) if i not in problems]
+    return torch.utils.data.Subset(dataset, keep)
+
+
+class TrainingSet(Dataset):
+    """Items as tensors at the working size; indices are (epoch, index) pairs from the sampler."""
+
+    def __init__(self, dataset, size, augment: Augment | None, seed: int, imu: bool):
+        self.dataset, self.size, self.augment, self.seed, self.imu = dataset, tuple(size), augment, seed, imu
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def _donor(self, rng) -> np.ndarray:
+        return self.dataset[int(rng.integers(len(self.dataset)))]["image"]
+
+    def __getitem__(self, key) -> dict:
+        epoch, index = key if isinstance(key, tuple) else (0, key)
+        item = self.dataset[index]
+        sample = resize(Sample(item["image"], item["labels"], item["imu"] if self.imu else None), self.size)
+        if self.augment is not None:
+            sample = self.augment(sample, np.random.default_rng([self.seed, epoch, index]), self._donor)
+        image = (sample.image.astype(np.float32) / 255 - MEAN) / STD
+        out = {"image": torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))),
+               "labels": torch.from_numpy(sample.labels.astype(np.int64))}
+        if self.imu:
+            out["imu"] = torch.from_numpy(sample.imu.astype(np.float32))
+        return out
+
+
+class ResumableSampler(Sampler):
+    """Shuffled (epoch, index) pairs, the order a function of (seed, epoch), split across ranks.
+
+    ``skip`` drops the first samples of this rank's epoch: after a mid-epoch resume the run
+    continues with exactly the samples it had not seen.
+    """
+
+    def __init__(self, length: int, seed: int, shuffle: bool = True, rank: int = 0, world: int = 1):
+        self.length, self.seed, self.shuffle, self.rank, self.world = length, seed, shuffle, rank, world
+        self.epoch, self.skip = 0, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        if epoch != self.epoch:
+            self.skip = 0
+        self.epoch = epoch
+
+    def _indices(self) -> np.ndarray:
+        order = (np.random.default_rng([self.seed, self.epoch]).permutation(self.length) if self.shuffle
+                 else np.arange(self.length))
+        per_rank = -(-self.length // self.world)
+        order = np.resize(order, per_rank * self.world)  # pad by repeating, as DistributedSampler does
+        return order[self.rank::self.world]
+
+    def __iter__(self):
+        indices = self._indices()[self.skip:]
+        return iter([(self.epoch, int(i)) for i in indices])
+
+    def __len__(self) -> int:
+        return -(-self.length // self.world)
+
+
+class ResumableLoader(DataLoader):
+    """A DataLoader whose position inside the epoch is saved in Lightning checkpoints.
+
+    ``progress`` (a dict the LightningModule sets at the start of each batch) says how
+    many batches of the epoch are trained once that batch's step is done; Lightning stores
+    :meth:`state_dict` in the checkpoint and calls :meth:`load_state_dict` on resume.  Its
+    length stays the whole epoch's, as Lightning's own batch count continues from the
+    checkpoint too.
+    """
+
+    def __init__(self, dataset, sampler: ResumableSampler, progress: dict, **kwargs):
+        super().__init__(dataset, sampler=sampler, **kwargs)
+        self.progress = progress
+
+    def state_dict(self) -> dict:
+        return {"epoch": self.sampler.epoch, "batches": int(self.progress.get("batches", 0))}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.sampler.epoch = state["epoch"]
+        self.sampler.skip = state["batches"] * self.batch_size
+        self.progress["batches"] = state["batches"]
+
+
+
+class WaSRData(L.LightningDataModule):
+    """Builds the loaders once Lightning knows this process's rank and the world size."""
+
+    def __init__(self, config: dict, train: TrainingSet, val: TrainingSet | None, progress: dict):
+        super().__init__()
+        self.config, self.train_set, self.val_set, self.progress = config, train, val, progress
+
+    def train_dataloader(self):
+        d = self.config["data"]
+        sampler = ResumableSampler(len(self.train_set), self.config["seed"], True,
+                                   self.trainer.global_rank, self.trainer.world_size)
+        return ResumableLoader(self.train_set, sampler, self.progress, batch_size=d["batch_size"],
+                               num_workers=d["workers"], drop_last=len(sampler) > d["batch_size"])
+
+    def val_dataloader(self):
+        if self.val_set is None:
+            return []
+        d = self.config["data"]
+        sampler = ResumableSampler(len(self.val_set), 0, False, self.trainer.global_rank, self.trainer.world_size)
+        return DataLoader(self.val_set, sampler=sampler, batch_size=d["val_batch_size"], num_workers=d["workers"])

@@ -1,0 +1,110 @@
+"""``wasr train``: a config in, checkpoints, logs and exported safetensors weights out."""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.accelerators import CPUAccelerator
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+from ..models import build_model, save_weights
+from .augment import Augment
+from .config import resolve
+from .data import TrainingSet, WaSRData, checked, open_dataset
+from .module import WaSRTraining, model_name
+from .sync_bn import synchronise_batch_norm
+
+log = logging.getLogger(__name__)
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Lightning checkpoints written under a temporary name and renamed: a kill never leaves half a file."""
+
+    def save_checkpoint(self, checkpoint, path, storage_options=None):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        try:
+            torch.save(checkpoint, temporary)
+            os.replace(temporary, path)
+        finally:
+            temporary.unlink(missing_ok=True)
+
+
+@dataclass
+class TrainResult:
+    output: Path
+    final_weights: Path | None
+    best_weights: Path | None
+    last_checkpoint: Path | None
+    metrics: dict
+
+
+def _datasets(config: dict, imu: bool):
+    d = config["data"]
+    train = checked(open_dataset(config, d["train"], imu), d["skip_bad"], "training")
+    val = None
+    if d["val"] and (d["val"].get("root") or d["val"].get("image_dir")):
+        val = checked(open_dataset(config, d["val"], imu), d["skip_bad"], "validation")
+    augment = Augment.from_config(config["augment"])
+    return (TrainingSet(train, d["size"], augment, config["seed"], imu),
+            TrainingSet(val, d["size"], None, config["seed"], imu) if val is not None else None)
+
+
+def train(config: dict, resume: bool = False) -> TrainResult:
+    """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``."""
+    output = Path(config["output"]).expanduser()  # relative to where the run starts
+    checkpoints = output / "checkpoints"
+    last = checkpoints / "last.ckpt"
+    if resume and not last.is_file():
+        raise FileNotFoundError(f"{last}: no checkpoint to resume from (train without --resume first)")
+    if not resume and last.is_file():
+        raise FileExistsError(f"{output}: holds an earlier run; give --resume to continue it, or another output")
+    L.seed_everything(config["seed"], workers=True, verbose=False)
+    imu = model_name(config).endswith("_imu")
+    train_set, val_set = _datasets(config, imu)
+    t = config["trainer"]
+    steps_per_epoch = max(1, len(train_set) // config["data"]["batch_size"])
+    module = WaSRTraining(config, steps_per_epoch)
+    data = WaSRData(config, train_set, val_set, module.progress)
+
+    callbacks = [ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
+                                 save_top_k=-1, every_n_epochs=1, save_last=not t["checkpoint_every_steps"])]
+    if t["checkpoint_every_steps"]:
+        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="step", save_top_k=0, save_last=True,
+                                         every_n_train_steps=t["checkpoint_every_steps"]))
+    if val_set is not None:
+        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="best", monitor="val/iou_obstacle",
+                                         mode="max", save_top_k=1, auto_insert_metric_name=False))
+    loggers = [L.pytorch.loggers.CSVLogger(output, name="logs", version="")]
+    try:
+        import tensorboard  # noqa: F401
+
+        loggers.append(L.pytorch.loggers.TensorBoardLogger(output, name="tensorboard", version=""))
+    except ImportError:
+        pass
+    trainer = L.Trainer(
+        max_epochs=t["epochs"], max_steps=t["max_steps"], precision=t["precision"], accelerator=t["accelerator"],
+        devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
+        use_distributed_sampler=False, callbacks=callbacks, logger=loggers, plugins=[AtomicCheckpointIO()],
+        log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
+        enable_progress_bar=t["progress"], default_root_dir=output, num_sanity_val_steps=0,
+        enable_model_summary=False)
+    if t["sync_batchnorm"] and trainer.world_size > 1:
+        module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
+    trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
+
+    final = best = None
+    if trainer.is_global_zero:
+        final = save_weights(module.model, output / "final.safetensors")
+        best_path = next((c.best_model_path for c in callbacks if c.monitor and c.best_model_path), None)
+        if best_path:
+            best = save_weights(build_model(module.name, weights=best_path), output / "best.safetensors")
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    return TrainResult(output, final, best, last if last.is_file() else None, metrics)

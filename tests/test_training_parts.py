@@ -1,0 +1,164 @@
+"""Training pieces: config, augmentation, data validation, resumable order, optimizer groups."""
+
+import numpy as np
+import pytest
+import torch
+
+from wasr.data.datasets import IGNORE_INDEX, DatasetError, MaSTr1325
+from wasr.data.synthetic import generate_scenes
+from wasr.data.synthetic.writers import write_mastr
+from wasr.imageio import write_image
+from wasr.training.augment import Augment, Sample, elastic_water, hflip, rotate, shift_scale_rotate
+from wasr.training.config import load_config, parse_override
+from wasr.training.data import ResumableSampler, TrainingSet, checked
+from wasr.training.module import model_name, parameter_groups
+
+
+@pytest.fixture(scope="module")
+def sample():
+    frame = next(generate_scenes(2, 1, (128, 96), facing="coast", obstacles=True))
+    labels = frame.labels.copy()
+    labels[labels == 4] = IGNORE_INDEX
+    return Sample(frame.image, labels, frame.horizon)
+
+
+def test_config_overrides_and_unknown_settings(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("model: {name: wasr_resnet18}\noptim: {lr: 1.0e-5}\n")
+    config = load_config(path, ["trainer.epochs=3", "optim.lr=2e-4", "data.train.root=x"])
+    assert config["model"]["name"] == "wasr_resnet18" and config["trainer"]["epochs"] == 3
+    assert config["optim"]["lr"] == 2e-4 and config["model"]["backbone_weights"] == "imagenet"
+    assert parse_override("trainer.devices=[0, 1]") == {"trainer": {"devices": [0, 1]}}
+    with pytest.raises(ValueError, match="unknown setting 'optim.lrr'"):
+        load_config(path, ["optim.lrr=1"])
+    path.write_text("optimizer: {lr: 1}\n")
+    with pytest.raises(ValueError, match="c.yaml: unknown setting 'optimizer'"):
+        load_config(path)
+    with pytest.raises(ValueError, match="dotted.name=value"):
+        parse_override("epochs")
+
+
+def test_ablation_switches_pick_the_variant():
+    config = load_config(None, ["model.name=wasr_resnet50_imu", "model.imu=false"])
+    assert model_name(config) == "wasr_resnet50"  # WaSR_NOIMU
+    assert model_name(load_config(None, ["model.name=wasr_resnet18", "model.imu=true"])) == "wasr_resnet18_imu"
+
+
+def test_geometric_augmentation_moves_image_labels_and_horizon_together(sample):
+    flipped = hflip(sample, None)
+    assert np.array_equal(flipped.labels, sample.labels[:, ::-1]) and np.array_equal(flipped.imu, sample.imu[:, ::-1])
+    turned = rotate(sample, np.random.default_rng(0), angles=[15])
+    assert (turned.labels[0, 0] == IGNORE_INDEX) and set(np.unique(turned.imu)) <= {0, 1}
+    assert set(np.unique(turned.labels)) <= {0, 1, 2, IGNORE_INDEX}
+    # the water is still below the horizon after the same warp
+    water = turned.labels == 1
+    assert turned.imu[water].mean() > 0.95
+    moved = shift_scale_rotate(sample, np.random.default_rng(1))
+    assert moved.image.shape == sample.image.shape and (moved.labels == IGNORE_INDEX).any()
+
+
+def test_elastic_deformation_touches_only_the_water(sample):
+    out = elastic_water(sample, np.random.default_rng(3), alpha=0.05)
+    changed = np.any(out.image != sample.image, axis=2)
+    assert changed.any() and not changed[sample.labels != 1].any()
+    assert np.array_equal(out.labels, sample.labels)
+
+
+def test_augmentation_is_a_function_of_its_generator(sample):
+    for recipe in ("paper", "pytorch"):
+        augment = Augment.from_config({"recipe": recipe})
+        donor = lambda rng: sample.image[::-1].copy()  # noqa: E731
+        a = augment(sample, np.random.default_rng([5, 1, 7]), donor)
+        b = augment(sample, np.random.default_rng([5, 1, 7]), donor)
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.labels, b.labels)
+    with pytest.raises(ValueError, match="unknown augmentation 'blur'"):
+        Augment([{"op": "blur"}])
+    with pytest.raises(ValueError, match="unknown augmentation recipe"):
+        Augment.from_config({"recipe": "heavy"})
+
+
+def test_training_set_gives_normalised_tensors_at_the_working_size(tmp_path):
+    root = write_mastr(generate_scenes(1, 3, (160, 120)), tmp_path / "m")
+    data = TrainingSet(MaSTr1325(root, imu=True), (128, 96), None, 0, imu=True)
+    item = data[(0, 1)]
+    assert item["image"].shape == (3, 96, 128) and item["image"].dtype == torch.float32
+    assert item["labels"].shape == (96, 128) and item["labels"].dtype == torch.int64
+    assert item["imu"].shape == (96, 128) and abs(float(item["image"].mean())) < 3
+
+
+def test_a_broken_set_is_reported_whole_and_can_be_skipped(tmp_path):
+    root = write_mastr(generate_scenes(1, 4, (64, 48)), tmp_path / "m")
+    write_image(root / "masks" / "0002m.png", np.full((48, 64), 9, np.uint8))
+    (root / "masks" / "0003m.png").write_bytes(b"not a png")
+    dataset = MaSTr1325(root)
+    with pytest.raises(DatasetError, match=r"(?s)training set has 2 bad item\(s\) of 4.*0002m.png: labels 9.*"
+                                           r"0003m.png: not a readable image.*data.skip_bad=true"):
+        checked(dataset, False, "training")
+    kept = checked(dataset, True, "training")
+    assert len(kept) == 2
+
+
+def test_resumable_sampler_order_skip_and_ranks():
+    sampler = ResumableSampler(10, seed=3)
+    sampler.set_epoch(2)
+    full = list(sampler)
+    assert len(full) == 10 and {e for e, _ in full} == {2} and sorted(i for _, i in full) == list(range(10))
+    sampler.skip = 4
+    assert list(sampler) == full[4:]
+    sampler.set_epoch(3)
+    assert sampler.skip == 0 and list(sampler) != full
+    ranks = [list(ResumableSampler(10, 3, rank=r, world=2)) for r in (0, 1)]
+    assert len(ranks[0]) == len(ranks[1]) == 5 and not {i for _, i in ranks[0]} & {i for _, i in ranks[1]}
+
+
+def test_parameter_groups_follow_the_published_recipe():
+    from wasr import build_model
+
+    model = build_model("wasr_resnet18_imu")
+    groups = parameter_groups(model, 1e-6, 10, 20)
+    assert [g["lr"] for g in groups] == pytest.approx([1e-6, 1e-5, 2e-5])
+    named = {id(p): n for n, p in model.named_parameters()}
+    assert all(named[id(p)].startswith("backbone.") for p in groups[0]["params"])
+    assert all(named[id(p)].endswith(".bias") and not named[id(p)].startswith("backbone.") for p in groups[2]["params"])
+    assert sum(len(g["params"]) for g in groups) == len(list(model.parameters()))
+    bn_gamma = "decoder.ffm.bn1.weight"
+    assert any(named[id(p)] == bn_gamma for p in groups[1]["params"])
+
+
+def test_an_impossible_download_names_the_option(monkeypatch, tmp_path):
+    import urllib.error
+
+    import torch.hub
+    from wasr import build_model
+
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path))
+
+    def offline(*args, **kwargs):
+        raise urllib.error.URLError("no route to host")
+
+    monkeypatch.setattr(torch.hub, "download_url_to_file", offline)
+    with pytest.raises(ConnectionError, match=r"could not download torchvision's ImageNet weights for resnet18.*"
+                                              r"model.backbone_weights"):
+        build_model("wasr_resnet18", backbone_weights="imagenet")
+
+
+def test_published_dataset_yaml_and_plain_folders_load(tmp_path):
+    from wasr.data.datasets import ImageFolder
+    from wasr.training.data import open_dataset
+
+    root = write_mastr(generate_scenes(6, 5, (64, 48)), tmp_path / "mastr")
+    config_file = tmp_path / "mastr1325_val.yaml"  # paths relative to the YAML, as the published recipe has them
+    config_file.write_text("image_dir: mastr/images\nmask_dir: mastr/masks\nimu_dir: mastr/imus\n"
+                           "image_list: mastr/val_images.txt\n")
+    data = MaSTr1325(config_file, imu=True)
+    assert data.names == ["0005"] and data[0]["imu"].shape == (48, 64)
+    folder = ImageFolder(root / "images", root / "masks", root / "imus")
+    assert len(folder) == 5 and folder[2]["labels"].shape == (48, 64)
+    config = load_config(None, [f"data.train.image_dir={root / 'images'}"])
+    entry = {"format": "folder", "image_dir": str(root / "images"), "mask_dir": str(root / "masks")}
+    assert len(open_dataset(config, entry, imu=False)) == 5
+    (root / "masks" / "0003m.png").unlink()
+    with pytest.raises(FileNotFoundError, match=r"0003.jpg: no label mask \(looked for .*0003m.png and .*0003.png\)"):
+        folder[2]
+    with pytest.raises(DatasetError, match="data format 'coco'"):
+        open_dataset(config, {"format": "coco"}, imu=False)
