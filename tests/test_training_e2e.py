@@ -86,3 +86,15 @@ def test_train_kill_resume_and_predict(synth, tmp_path):
 def test_resume_without_a_checkpoint_says_so(synth, tmp_path):
     result = subprocess.run(command(synth, tmp_path / "none", "--resume"), capture_output=True, text=True)
     assert result.returncode == 2 and "no checkpoint to resume from" in result.stderr
+
+
+def test_mixed_precision_run_without_validation_or_imu(synth, tmp_path):
+    out = tmp_path / "bf16"
+    cmd = command(synth, out, "trainer.precision=bf16-mixed", "trainer.max_steps=2", "data.val.root=null",
+                  "model.imu=false", "loss.separation_weight=0")  # WaSR_NOIMU and WaSR_NOWS switches together
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert all(np.isfinite(losses(out))) and len(losses(out)) == 2
+    assert not (out / "best.safetensors").exists()  # no validation, no best
+    model = wasr.build_model("wasr_resnet18", weights=out / "final.safetensors")
+    assert model.config.name == "wasr_resnet18"
