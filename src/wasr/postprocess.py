@@ -1,0 +1,157 @@
+"""From a segmentation to the navigable water, its edge and the obstacles in it.
+
+The rules are those of the MODD2 evaluation code (bborja/modd, postprocess_output_image.m
+and suppressDetections.m), re-implemented:
+
+1. water = the water class; sky enclosed by water becomes water;
+2. diagonal fill (no 8-connected background through a water corner), keep the largest
+   8-connected water region, and turn isolated one-pixel specks inside it to water;
+3. the water edge is the first water row of each column;
+4. every 8-connected non-water blob whose topmost pixel lies below the water edge of its
+   column (so, enclosed by water) is an obstacle;
+5. boxes are merged greedily, largest first, while their centre distance normalised by
+   (w + 5, h + 5) is at most 1; boxes smaller than ``min_area`` are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+OBSTACLE, WATER, SKY = 0, 1, 2
+
+
+@dataclass
+class Obstacle:
+    """A detection: box [x, y, w, h] in output pixels, its area and its pixel count."""
+
+    bbox: list[float]
+    area: float
+    pixels: int
+    parts: int = 1
+
+    def to_dict(self) -> dict:
+        return {"bbox": [round(v, 2) for v in self.bbox], "area": round(self.area, 2), "pixels": self.pixels,
+                "parts": self.parts}
+
+
+@dataclass
+class Scene:
+    """The post-processed frame: water mask, edge row per column (-1: no water), obstacles."""
+
+    water: np.ndarray = field(repr=False)
+    water_edge: np.ndarray = field(repr=False)
+    obstacles: list[Obstacle]
+    scale: tuple[float, float] = (1.0, 1.0)
+
+    def edge_polyline(self) -> list[list[float]]:
+        """The water edge as [x, y] vertices in output pixels, one per column that has water."""
+        cols = np.nonzero(self.water_edge >= 0)[0]
+        sx, sy = self.scale
+        return [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable summary (masks left out)."""
+        return {"size": [int(self.water.shape[1] * self.scale[0]), int(self.water.shape[0] * self.scale[1])],
+                "water_fraction": round(float(self.water.mean()), 5), "water_edge": self.edge_polyline(),
+                "obstacles": [o.to_dict() for o in self.obstacles]}
+
+
+def _holes(mask: np.ndarray) -> np.ndarray:
+    """Background regions of ``mask`` (4-connected) that do not touch the image border."""
+    import cv2
+
+    count, labels = cv2.connectedComponents((~mask).view(np.uint8), connectivity=4)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    inside = np.ones(count, bool)
+    inside[border] = False
+    inside[0] = False
+    return inside[labels]
+
+
+def _diagonal_fill(mask: np.ndarray) -> np.ndarray:
+    """MATLAB's bwmorph 'diag': set a background pixel whose two 4-neighbours at a corner are
+    foreground while the pixel between them, diagonally, is background."""
+    p = np.pad(mask, 1)
+    centre, up, down, left, right = p[1:-1, 1:-1], p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]
+    ul, ur, dl, dr = p[:-2, :-2], p[:-2, 2:], p[2:, :-2], p[2:, 2:]
+    fill = ~centre & ((up & left & ~ul) | (up & right & ~ur) | (down & left & ~dl) | (down & right & ~dr))
+    return mask | fill
+
+
+def _clean_specks(mask: np.ndarray) -> np.ndarray:
+    """Background pixels with all 8 neighbours foreground become foreground."""
+    import cv2
+
+    neighbours = cv2.filter2D(mask.view(np.uint8), -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT)
+    return mask | (neighbours == 8)
+
+
+def _largest(mask: np.ndarray) -> np.ndarray:
+    import cv2
+
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    if count <= 1:
+        return np.zeros_like(mask)
+    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
+def water_region(labels: np.ndarray) -> np.ndarray:
+    """Steps 1 and 2: the navigable water as a bool mask."""
+    water = labels == WATER
+    water = water | (_holes(water) & (labels == SKY))
+    return _clean_specks(_largest(_diagonal_fill(water)))
+
+
+def merge_boxes(boxes: np.ndarray, max_distance: float = 1.0) -> list[tuple[np.ndarray, list[int]]]:
+    """Greedy proximity merge of [x, y, w, h] boxes (largest first); returns (box, members)."""
+    order = list(np.argsort(-(boxes[:, 2] * boxes[:, 3]), kind="stable"))
+    merged = []
+    while order:
+        current = boxes[order]
+        centres = current[:, :2] + current[:, 2:] / 2
+        spread = (current[:, 2:] + 5) ** 2
+        ratio = np.sqrt((((centres[0] - centres) ** 2) / (spread[0] + spread)).sum(1))
+        take = ratio <= max_distance
+        group = current[take]
+        lo = (group[:, :2]).min(0)
+        hi = (group[:, :2] + group[:, 2:]).max(0)
+        merged.append((np.concatenate([lo, hi - lo]), [order[i] for i in np.nonzero(take)[0]]))
+        order = [order[i] for i in np.nonzero(~take)[0]]
+    return merged
+
+
+def postprocess(labels: np.ndarray, output_size: tuple[int, int] | None = None, min_area: float = 25.0,
+                merge: bool = True) -> Scene:
+    """Water region, water edge and obstacles of a label map (0 obstacle, 1 water, 2 sky).
+
+    ``output_size`` (W, H) scales boxes and the edge polyline, e.g. 512x384 predictions
+    reported at 1278x958 as MODD2 does; ``min_area`` is a box area in output pixels.
+    """
+    import cv2
+
+    h, w = labels.shape
+    sx, sy = (output_size[0] / w, output_size[1] / h) if output_size else (1.0, 1.0)
+    water = water_region(labels)
+    edge = np.where(water.any(0), np.argmax(water, axis=0), -1)
+    count, blobs, stats, _ = cv2.connectedComponentsWithStats((~water).view(np.uint8), connectivity=8)
+    candidates, pixels = [], []
+    if count > 1 and water.any():
+        for i in range(1, count):
+            x, y, bw, bh, n = stats[i]
+            x_top = x + int(np.argmax(blobs[y, x:x + bw] == i))  # leftmost pixel of the top row
+            if edge[x_top] < 0 or edge[x_top] > y:
+                continue  # reaches above the water edge: shore, not an obstacle in the water
+            candidates.append([x * sx, y * sy, bw * sx, bh * sy])
+            pixels.append(int(n))
+    obstacles = []
+    if candidates:
+        boxes = np.asarray(candidates, np.float64)
+        groups = merge_boxes(boxes) if merge else [(b, [i]) for i, b in enumerate(boxes)]
+        for box, members in groups:
+            area = float(box[2] * box[3])
+            if area >= min_area:
+                obstacles.append(Obstacle([float(v) for v in box], area, sum(pixels[m] for m in members),
+                                          len(members)))
+    return Scene(water, edge, obstacles, (sx, sy))
