@@ -97,8 +97,8 @@ def test_mods_loader_returns_zero_based_edges_and_the_calibration(mods):
     truth = sequences[1][0]
     assert item["sequence"] == "synth02-00000000-00000001" and item["name"] == "00000000L"
     assert len(item["water_edges"]) == len(truth.water_edges)
-    for got, want in zip(item["water_edges"], truth.water_edges):
-        assert np.allclose(got, want)
+    for got, want in zip(item["water_edges"], truth.water_edges):  # MODS marks the last land row
+        assert np.allclose(got, want - [0, 1])
     assert np.allclose(item["calibration"].K, truth.K) and item["calibration"].size == SMALL
     assert np.array_equal(item["imu"], truth.horizon)
     assert [o["bbox"] for o in item["obstacles"]] == [o.bbox for o in truth.obstacles]

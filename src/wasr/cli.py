@@ -230,5 +230,45 @@ def train(
         typer.echo(f"{key:<18}{value:.4f}")
 
 
+@app.command()
+def evaluate(
+    protocol: str = typer.Option("mods", help="the protocol; mods for now"),
+    dataset: Path = typer.Option(..., help="the benchmark folder (MODS: mods.json, sequences/, calibration/)"),
+    predictions: Path = typer.Option(..., help="predictions as <sequence>/<frame>.png (colour or labels)"),
+    out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go"),
+    palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
+    offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
+    mapping: Optional[Path] = typer.Option(None, help="sequence mapping file (default: DATASET/sequence_mapping.txt)"),
+    calibration: Optional[Path] = typer.Option(None, help="calibration folder (default: DATASET/calibration)"),
+    skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
+    corrected: bool = typer.Option(False, help="fix the toolkit's quirks (horizon test, overshoot, edge reference)"),
+    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel"),
+) -> None:
+    """Score predictions on a benchmark with the numbers its official toolkit gives."""
+    from rich.progress import Progress
+
+    from .evaluation.mods_dataset import EvaluationError, evaluate_mods, frame_rows
+    from .evaluation.report import table, write_report
+    from .imageio import ImageError
+
+    if protocol != "mods":
+        _fail(ValueError(f"--protocol {protocol!r}: only mods is implemented so far (modd2 and lars are to come)"))
+    fix = "corrected" if corrected else "toolkit"
+    try:
+        with Progress(transient=True) as bar:
+            task = bar.add_task("evaluating", total=None)
+            summary, results = evaluate_mods(
+                dataset, predictions, palette, offsets, mapping, calibration, missing="skip" if skip_missing else "error",
+                workers=workers, horizon_test=fix, overshoot=fix, edge_reference=fix,
+                progress=lambda done, total: bar.update(task, completed=done, total=total))
+    except (EvaluationError, ImageError, FileNotFoundError, ValueError) as e:
+        _fail(e)
+    paths = write_report(summary, frame_rows(results), out)
+    typer.echo(table(summary))
+    if summary.get("missing_predictions"):
+        typer.echo(f"{summary['missing_predictions']} frames had no prediction and were not scored")
+    typer.echo(f"wrote {paths['summary']}, {paths['frames'].name}, {paths['sequences'].name}")
+
+
 def main() -> None:
     app()

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .masks import largest_component, top_rows
+
 OBSTACLE, WATER, SKY = 0, 1, 2
 
 
@@ -88,20 +90,11 @@ def _clean_specks(mask: np.ndarray) -> np.ndarray:
     return mask | (neighbours == 8)
 
 
-def _largest(mask: np.ndarray) -> np.ndarray:
-    import cv2
-
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
-    if count <= 1:
-        return np.zeros_like(mask)
-    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
 def water_region(labels: np.ndarray) -> np.ndarray:
     """Steps 1 and 2: the navigable water as a bool mask."""
     water = labels == WATER
     water = water | (_holes(water) & (labels == SKY))
-    return _clean_specks(_largest(_diagonal_fill(water)))
+    return _clean_specks(largest_component(_diagonal_fill(water)))
 
 
 def merge_boxes(boxes: np.ndarray, max_distance: float = 1.0) -> list[tuple[np.ndarray, list[int]]]:
@@ -134,7 +127,7 @@ def postprocess(labels: np.ndarray, output_size: tuple[int, int] | None = None, 
     h, w = labels.shape
     sx, sy = (output_size[0] / w, output_size[1] / h) if output_size else (1.0, 1.0)
     water = water_region(labels)
-    edge = np.where(water.any(0), np.argmax(water, axis=0), -1)
+    edge = top_rows(water)
     count, blobs, stats, _ = cv2.connectedComponentsWithStats((~water).view(np.uint8), connectivity=8)
     candidates, pixels = [], []
     if count > 1 and water.any():

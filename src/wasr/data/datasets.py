@@ -15,6 +15,7 @@ import numpy as np
 
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
+from ..mods_format import read_mods_json, sequence_folder
 
 IGNORE_INDEX = 255
 
@@ -158,7 +159,7 @@ class MODS:
     """The MODS benchmark: ``mods.json``, ``dextr_coverage.json``, ``sequences/<seq>/frames|imus``.
 
     Items carry the raw IMU ``roll``/``pitch``, the ``obstacles`` and the ``water_edges``
-    (0-based N x 2 arrays; MODS stores 1-based vertices), the sequence folder and its
+    (0-based N x 2 arrays of the last land row; MODS stores 1-based vertices), the sequence folder and its
     calibration (``calibration-<prefix>.yaml`` in ``calibration_dir``, by default
     ``root/calibration``).
     """
@@ -168,18 +169,14 @@ class MODS:
         path = self.root / "mods.json"
         if not path.is_file():
             raise DatasetError(f"{self.root}: not a MODS folder (no mods.json)")
-        try:
-            data = json.loads(path.read_text())
-            self.sequences = data["dataset"]["sequences"]
-        except (json.JSONDecodeError, KeyError, TypeError) as e:
-            raise DatasetError(f"{path}: not a MODS annotation file ({e})") from None
+        self.sequences = read_mods_json(path, DatasetError)
         coverage_path = self.root / "dextr_coverage.json"
         self.coverage = json.loads(coverage_path.read_text())["sequences"] if coverage_path.is_file() else None
         self.calibration_dir = Path(calibration_dir) if calibration_dir else self.root / "calibration"
         self.index = []
         self.calibrations = {}
         for s, seq in enumerate(self.sequences):
-            folder = seq["path"].strip("/").split("/")[0]
+            folder = sequence_folder(seq)
             frames_dir = self.root / "sequences" / folder / "frames"
             if not frames_dir.is_dir():
                 raise DatasetError(f"{frames_dir}: sequence folder listed in mods.json is missing")
@@ -201,7 +198,7 @@ class MODS:
         s, i = self.index[index]
         seq = self.sequences[s]
         frame = seq["frames"][i]
-        folder = seq["path"].strip("/").split("/")[0]
+        folder = sequence_folder(seq)
         stem = Path(frame["image_file_name"]).stem
         image = read_image(self.root / "sequences" / folder / "frames" / frame["image_file_name"])
         imu_path = self.root / "sequences" / folder / "imus" / f"{stem}.png"

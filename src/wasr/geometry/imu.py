@@ -7,12 +7,13 @@ as the MODS toolkit does before it draws the danger zone).
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..mods_format import read_mods_json, sequence_folder
 
 #: Camera-IMU mounting offsets (pitch, roll) in radians for MODS sequences by their
 #: ``seqNN`` number, from the MODS toolkit's config (bborja/mods_evaluation,
@@ -53,16 +54,10 @@ def mods_offsets(sequence_number: int) -> Offsets:
 
 def read_mods_angles(path) -> dict[str, dict[str, tuple[float, float]]]:
     """Raw (roll, pitch) in degrees from ``mods.json``: {sequence folder: {frame stem: angles}}."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: mods.json not found")
-    try:
-        sequences = json.loads(path.read_text())["dataset"]["sequences"]
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise ImuError(f"{path}: not a MODS annotation file (expected dataset.sequences: {e})") from None
+    sequences = read_mods_json(path, ImuError)
     angles = {}
     for seq in sequences:
-        folder = seq["path"].strip("/").split("/")[0]
+        folder = sequence_folder(seq)
         frames = {}
         for frame in seq["frames"]:
             stem = Path(frame["image_file_name"]).stem

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...geometry import horizon_mask
+from ...masks import largest_component, top_rows
 from .render import OBSTACLE, SKY, WATER, Canvas, paint_foam, paint_haze, paint_shore, paint_sky, paint_things, paint_water
 from .world import World, make_world
 
@@ -76,24 +77,10 @@ def _obstacles(instances: np.ndarray, things, distances) -> list[Obstacle]:
     return found
 
 
-def _largest_water(water: np.ndarray) -> np.ndarray:
-    import cv2
-
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(water.view(np.uint8), connectivity=8)
-    if count <= 1:
-        return np.zeros_like(water)
-    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
-def _top_rows(mask: np.ndarray) -> np.ndarray:
-    rows = np.argmax(mask, axis=0)
-    return np.where(mask.any(axis=0), rows, -1)
-
-
 def _water_edges(semantic: np.ndarray, instances: np.ndarray) -> list[np.ndarray]:
     """Where the navigable water meets land or piers; columns where a floating obstacle
     hides the shore are left out (gaps in the polylines)."""
-    top = _top_rows(_largest_water(semantic == WATER))
+    top = top_rows(largest_component(semantic == WATER))
     cols = np.arange(semantic.shape[1])
     above = np.where(top > 0, top - 1, 0)
     shore = (top > 0) & (semantic[above, cols] == OBSTACLE) & (instances[above, cols] == 0)
@@ -168,7 +155,7 @@ def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "
         name=name, index=index, time=t, image=image, labels=_ignore_band(semantic, instances), semantic=semantic,
         instances=instances, horizon=horizon_mask(roll, pitch, world.K, world.size),
         obstacles=_obstacles(instances, drawn, distances), water_edges=_water_edges(semantic, instances),
-        sea_edge=_top_rows(_largest_water(semantic == WATER)), roll=roll, pitch=pitch,
+        sea_edge=top_rows(largest_component(semantic == WATER)), roll=roll, pitch=pitch,
         imu_roll=float(imu_roll), imu_pitch=float(imu_pitch), K=world.K, camera_height=world.camera_height,
         facing=world.facing, meta={"imu_offsets": world.imu_offsets},
     )

@@ -104,8 +104,10 @@ def write_mods(sequences: Iterable[Iterable[SyntheticFrame]], root, progress: Pr
                 "pitch": frame.imu_pitch, "exhaustive": 1,
                 "obstacles": [{"id": o.id, "bbox": o.bbox, "area": o.bbox[2] * o.bbox[3], "type": o.type}
                               for o in frame.obstacles],
-                "water_edges": [{"x_axis": (edge[:, 0] + 1).tolist(), "y_axis": (edge[:, 1] + 1).tolist()}
-                                for edge in frame.water_edges],  # MODS vertices are 1-based
+                # MODS vertices are 1-based and mark the last land row (the toolkit fills the land
+                # polygon down to and including them): 0-based first water row = 1-based last land row
+                "water_edges": [{"x_axis": (edge[:, 0] + 1).tolist(), "y_axis": edge[:, 1].tolist()}
+                                for edge in frame.water_edges],
             })
             coverage.append({"obstacles": [{"id": o.id, "p_above_water_edge": above[o.id],
                                             "expected_coverage": round(o.area / (o.bbox[2] * o.bbox[3]), 4)}

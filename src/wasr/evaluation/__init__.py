@@ -1,0 +1,1 @@
+"""Evaluation on the MODS, MODD2 and LaRS protocols."""

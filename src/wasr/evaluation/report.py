@@ -1,0 +1,51 @@
+"""Evaluation outputs: summary.json, per-frame and per-sequence CSV, and the printed table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+from ..files import write_bytes_atomic
+
+
+def _csv(rows: list[dict]) -> bytes:
+    if not rows:
+        return b""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue().encode()
+
+
+def write_report(summary: dict, frames: list[dict], out) -> dict[str, Path]:
+    """``summary.json``, ``frames.csv`` and ``sequences.csv`` in ``out``; returns their paths."""
+    out = Path(out)
+    paths = {"summary": out / "summary.json", "frames": out / "frames.csv", "sequences": out / "sequences.csv"}
+    write_bytes_atomic(paths["summary"], json.dumps(summary, indent=1).encode())
+    write_bytes_atomic(paths["frames"], _csv(frames))
+    sequences = [{"sequence": name, "frames": s["frames"], "edge_error_px": round(s["water_edge"]["mean_error_px"], 3),
+                  "robustness": round(s["water_edge"]["robustness"], 4),
+                  **{f"{k}": s["obstacles"]["overall"][k] for k in ("tp", "fp", "fn")},
+                  "f1": round(s["obstacles"]["overall"]["f1"], 4),
+                  **{f"{k}_danger": s["obstacles"]["danger_zone"][k] for k in ("tp", "fp", "fn")},
+                  "f1_danger": round(s["obstacles"]["danger_zone"]["f1"], 4)}
+                 for name, s in summary.get("sequences", {}).items()]
+    write_bytes_atomic(paths["sequences"], _csv(sequences))
+    return paths
+
+
+def table(summary: dict) -> str:
+    """The summary in the layout of the WaSR paper's Table I, with MODS's extra columns."""
+    edge = summary["water_edge"]
+    o = summary["obstacles"]["overall"]
+    lines = [f"{'protocol':<10}{'frames':>8}  {'water edge':<40}{'TP':>7}{'FP':>7}{'FN':>7}{'F1':>8}"]
+    edge_text = f"{edge['error_px']:.0f} px (robust {edge['robustness']:.1%}, +{edge['overshoot']:.1%}/-{edge['undershoot']:.1%})"
+    lines.append(f"{summary['protocol']:<10}{summary['frames']:>8}  {edge_text:<40}{o['tp']:>7}{o['fp']:>7}{o['fn']:>7}"
+                 f"{o['f1']:>8.1%}")
+    if "danger_zone" in summary["obstacles"]:
+        d = summary["obstacles"]["danger_zone"]
+        lines.append(f"{'  danger zone':<58}{d['tp']:>7}{d['fp']:>7}{d['fn']:>7}{d['f1']:>8.1%}")
+    return "\n".join(lines)
