@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from mods_cases import make_mods_case
 from wasr.evaluation.mods import evaluate_frame
-from wasr.evaluation.mods_dataset import EvaluationError, evaluate_mods
+from wasr.evaluation.common import EvaluationError
+from wasr.evaluation.mods_dataset import evaluate_mods
 from wasr.imageio import read_image, write_image
 
 # The public MODS toolkit (bborja/mods_evaluation, modb_evaluation.py at 8f9148b, run with

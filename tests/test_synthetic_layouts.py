@@ -128,8 +128,12 @@ def test_lars_layout_and_panoptic_masks(tmp_path):
         expected[expected == IGNORE] = IGNORE_INDEX
         assert np.array_equal(item["labels"], expected)
         panoptic = read_image(root / "panoptic_masks" / f"{truth.name}.png")
-        instance = panoptic[..., 1].astype(int) * 256 + panoptic[..., 2]
+        instance = panoptic[..., 1].astype(int) + 256 * panoptic[..., 2].astype(int)
         assert np.array_equal(instance, truth.instances)
+        ids = panoptic[..., 0].astype(int) + 256 * panoptic[..., 1].astype(int) + 65536 * panoptic[..., 2].astype(int)
+        segments = json.loads((root / "panoptic_annotations.json").read_text())["annotations"]
+        listed = {s["id"] for a in segments if a["file_name"] == f"{truth.name}.png" for s in a["segments_info"]}
+        assert set(np.unique(ids)) - {0} <= listed
         assert set(np.unique(panoptic[..., 0])) <= {0, 1, 3, 5, 11, 12, 13, 14, 15, 19}
     annotations = json.loads((root / "panoptic_annotations.json").read_text())
     assert len(annotations["annotations"]) == 3

@@ -232,9 +232,9 @@ def train(
 
 @app.command()
 def evaluate(
-    protocol: str = typer.Option("mods", help="the protocol; mods for now"),
-    dataset: Path = typer.Option(..., help="the benchmark folder (MODS: mods.json, sequences/, calibration/)"),
-    predictions: Path = typer.Option(..., help="predictions as <sequence>/<frame>.png (colour or labels)"),
+    protocol: str = typer.Option("mods", help="mods or lars"),
+    dataset: Path = typer.Option(..., help="MODS: the folder with mods.json; LaRS: a split folder (image_list.txt)"),
+    predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; LaRS: <frame>.png (colour or labels)"),
     out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go"),
     palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
     offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
@@ -247,27 +247,34 @@ def evaluate(
     """Score predictions on a benchmark with the numbers its official toolkit gives."""
     from rich.progress import Progress
 
-    from .evaluation.mods_dataset import EvaluationError, evaluate_mods, frame_rows
+    from .evaluation.common import EvaluationError
+    from .evaluation.lars import evaluate_lars
+    from .evaluation.mods_dataset import evaluate_mods, frame_rows
     from .evaluation.report import table, write_report
     from .imageio import ImageError
 
-    if protocol != "mods":
-        _fail(ValueError(f"--protocol {protocol!r}: only mods is implemented so far (modd2 and lars are to come)"))
+    if protocol not in ("mods", "lars"):
+        _fail(ValueError(f"--protocol {protocol!r}: choose mods or lars (modd2 is not implemented yet)"))
     fix = "corrected" if corrected else "toolkit"
+    missing = "skip" if skip_missing else "error"
     try:
         with Progress(transient=True) as bar:
-            task = bar.add_task("evaluating", total=None)
-            summary, results = evaluate_mods(
-                dataset, predictions, palette, offsets, mapping, calibration, missing="skip" if skip_missing else "error",
-                workers=workers, horizon_test=fix, overshoot=fix, edge_reference=fix,
-                progress=lambda done, total: bar.update(task, completed=done, total=total))
+            task = bar.add_task(f"evaluating ({protocol})", total=None)
+            tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
+            if protocol == "mods":
+                summary, results = evaluate_mods(dataset, predictions, palette, offsets, mapping, calibration,
+                                                 missing=missing, workers=workers, horizon_test=fix, overshoot=fix,
+                                                 edge_reference=fix, progress=tick)
+            else:
+                summary, results = evaluate_lars(dataset, predictions, "lars" if palette == "auto" else palette,
+                                                 missing=missing, progress=tick)
     except (EvaluationError, ImageError, FileNotFoundError, ValueError) as e:
         _fail(e)
     paths = write_report(summary, frame_rows(results), out)
     typer.echo(table(summary))
     if summary.get("missing_predictions"):
         typer.echo(f"{summary['missing_predictions']} frames had no prediction and were not scored")
-    typer.echo(f"wrote {paths['summary']}, {paths['frames'].name}, {paths['sequences'].name}")
+    typer.echo(f"wrote {paths['summary']}, " + ", ".join(p.name for key, p in paths.items() if key != "summary"))
 
 
 def main() -> None:

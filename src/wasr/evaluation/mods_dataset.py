@@ -14,12 +14,9 @@ from ..geometry import mods_offsets
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
 from ..mods_format import read_mods_json, sequence_folder
+from .common import EvaluationError, check_missing
 from .mods import FrameResult, evaluate_frame, summarise
 from .predictions import read_prediction, resize_nearest
-
-
-class EvaluationError(ValueError):
-    """Inputs an evaluation cannot score, with what is wrong."""
 
 
 def read_sequence_mapping(path) -> dict[str, int]:
@@ -101,12 +98,7 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
             tasks.append((prediction, palette, frame, coverage, root / "sequences" / folder / "imus" / f"{stem}.png",
                           frame["roll"] - roll_offset, frame["pitch"] - pitch_offset, calibration.K, calibration.dist,
                           exhaustive, ignore if ignore.is_file() else None, folder, stem, options))
-    if absent and missing == "error":
-        listing = "\n  ".join(str(p) for p in absent[:5])
-        raise EvaluationError(f"{len(absent)} of {len(absent) + len(tasks)} prediction files are missing, e.g.\n  "
-                              f"{listing}\nWrite them, or score the frames that have one (--skip-missing, missing='skip').")
-    if not tasks:
-        raise EvaluationError(f"{predictions}: no prediction files for this dataset (expected <sequence>/<frame>.png)")
+    check_missing(absent, len(tasks), missing, predictions)
     results = []
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
@@ -136,12 +128,16 @@ def _per_sequence(results: list[FrameResult]) -> dict:
     return out
 
 
-def frame_rows(results: list[FrameResult]) -> list[dict]:
-    """Per-frame CSV rows (boxes left out)."""
+def frame_rows(results) -> list[dict]:
+    """Per-frame CSV rows of either protocol's frame results (boxes and arrays flattened or left out)."""
     rows = []
     for r in results:
         d = asdict(r)
         for key in ("tp_boxes", "fp_boxes", "fn_boxes"):
-            d.pop(key)
+            d.pop(key, None)
+        for key in ("intersection", "union"):
+            if key in d:
+                for name, value in zip(("obstacle", "water", "sky"), d.pop(key)):
+                    d[f"{key}_{name}"] = int(value)
         rows.append(d)
     return rows

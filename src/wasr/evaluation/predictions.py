@@ -37,11 +37,12 @@ def detect_palette(image: np.ndarray, path="") -> str:
     return best
 
 
-def read_prediction(path, palette: str | None = "auto") -> np.ndarray:
+def read_prediction(path, palette: str | None = "auto", unknown: int = 0) -> np.ndarray:
     """A prediction as class ids (0 obstacle, 1 water, 2 sky), uint8 (H, W).
 
-    Single-channel files are label PNGs (values above 2 are obstacle); colour files are
-    decoded with ``palette`` (or the one detected).
+    Single-channel files are label PNGs; colour files are decoded with ``palette`` (or the
+    one detected).  Values or colours that are no class become ``unknown``: obstacle (0)
+    as the MODS and MODD2 toolkits count them, or 255 (always wrong) as LaRS does.
     """
     import cv2
 
@@ -50,16 +51,15 @@ def read_prediction(path, palette: str | None = "auto") -> np.ndarray:
     path = Path(path)
     raw = _read(path, cv2.IMREAD_UNCHANGED)
     if raw.ndim == 2:
-        return np.where(raw <= 2, raw, 0).astype(np.uint8)
+        return np.where(raw <= 2, raw, unknown).astype(np.uint8)
     rgb = cv2.cvtColor(raw[..., :3], cv2.COLOR_BGR2RGB)
     name = detect_palette(rgb, path) if palette in (None, "auto") else palette
     if name not in PALETTES:
         raise ValueError(f"unknown palette {name!r}; known: {', '.join(PALETTES)}")
-    _, water, sky = PALETTES[name]
     key = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
-    labels = np.zeros(rgb.shape[:2], np.uint8)
-    labels[key == (water[0] << 16 | water[1] << 8 | water[2])] = 1
-    labels[key == (sky[0] << 16 | sky[1] << 8 | sky[2])] = 2
+    labels = np.full(rgb.shape[:2], unknown, np.uint8)
+    for index, (r, g, b) in enumerate(PALETTES[name]):
+        labels[key == (r << 16 | g << 8 | b)] = index
     return labels
 
 

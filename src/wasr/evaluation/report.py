@@ -21,11 +21,14 @@ def _csv(rows: list[dict]) -> bytes:
 
 
 def write_report(summary: dict, frames: list[dict], out) -> dict[str, Path]:
-    """``summary.json``, ``frames.csv`` and ``sequences.csv`` in ``out``; returns their paths."""
+    """``summary.json``, ``frames.csv`` and (MODS) ``sequences.csv`` in ``out``; returns their paths."""
     out = Path(out)
-    paths = {"summary": out / "summary.json", "frames": out / "frames.csv", "sequences": out / "sequences.csv"}
+    paths = {"summary": out / "summary.json", "frames": out / "frames.csv"}
     write_bytes_atomic(paths["summary"], json.dumps(summary, indent=1).encode())
     write_bytes_atomic(paths["frames"], _csv(frames))
+    if not summary.get("sequences"):
+        return paths
+    paths["sequences"] = out / "sequences.csv"
     sequences = [{"sequence": name, "frames": s["frames"], "edge_error_px": round(s["water_edge"]["mean_error_px"], 3),
                   "robustness": round(s["water_edge"]["robustness"], 4),
                   **{f"{k}": s["obstacles"]["overall"][k] for k in ("tp", "fp", "fn")},
@@ -38,7 +41,16 @@ def write_report(summary: dict, frames: list[dict], out) -> dict[str, Path]:
 
 
 def table(summary: dict) -> str:
-    """The summary in the layout of the WaSR paper's Table I, with MODS's extra columns."""
+    """The summary as a table: MODS in the layout of the WaSR paper's Table I, LaRS with its scores."""
+    if summary["protocol"] == "lars":
+        seg, o = summary["segmentation"], summary["obstacles"]["overall"]
+        ious = "/".join(f"{100 * seg['iou'][c]:.1f}" for c in ("obstacle", "water", "sky"))
+        return "\n".join([
+            f"{'protocol':<10}{'frames':>8}{'mIoU':>8}{'IoU o/w/s':>18}{'WE acc':>9}{'TP':>6}{'FP':>6}{'FN':>6}"
+            f"{'F1':>8}{'Q':>7}",
+            f"{'lars':<10}{summary['frames']:>8}{100 * seg['miou']:>8.1f}{ious:>18}"
+            f"{100 * summary['water_edge']['accuracy']:>9.1f}{o['tp']:>6}{o['fp']:>6}{o['fn']:>6}"
+            f"{100 * o['f1']:>8.1f}{100 * seg['q']:>7.1f}"])
     edge = summary["water_edge"]
     o = summary["obstacles"]["overall"]
     lines = [f"{'protocol':<10}{'frames':>8}  {'water edge':<40}{'TP':>7}{'FP':>7}{'FN':>7}{'F1':>8}"]

@@ -152,7 +152,8 @@ def _share_above_edge(frame: SyntheticFrame) -> dict[int, float]:
 
 
 def write_lars(frames: Iterable[SyntheticFrame], root, progress: Progress = None) -> Path:
-    """One LaRS split: semantic masks (0/1/2, 255 ignore) and panoptic masks (R class, G*256+B instance)."""
+    """One LaRS split: semantic masks (0/1/2, 255 ignore) and panoptic masks (R class, G + 256 B instance;
+    segment ids R + 256 G + 65536 B as panopticapi's rgb2id reads them)."""
     root = Path(root)
     names, images, annotations = [], [], []
     for count, frame in enumerate(frames, start=1):
@@ -168,10 +169,11 @@ def write_lars(frames: Iterable[SyntheticFrame], root, progress: Progress = None
             pixels = frame.instances == o.id
             category = _LARS_KIND[o.kind]
             panoptic[pixels, 0] = category
-            panoptic[pixels, 1] = o.id // 256
-            panoptic[pixels, 2] = o.id % 256
-            segments.append({"id": category * 65536 + o.id, "category_id": category, "bbox": o.bbox,
-                             "area": o.area, "iscrowd": 0, "instance": o.id})
+            panoptic[pixels, 1] = o.id % 256
+            panoptic[pixels, 2] = o.id // 256
+            # segment id = R + 256 G + 65536 B (panopticapi's rgb2id, what the LaRS evaluator matches)
+            segments.append({"id": category + 256 * o.id, "category_id": category, "bbox": o.bbox,
+                             "area": o.area, "iscrowd": 0})
         write_image(root / "panoptic_masks" / f"{frame.name}.png", panoptic)
         names.append(frame.name)
         images.append({"id": len(images), "file_name": f"{frame.name}.jpg", "width": w, "height": h})

@@ -1,0 +1,166 @@
+"""The LaRS semantic protocol, as its public evaluator (lojzezust/lars_evaluator) computes it.
+
+Per frame, with the prediction resized to the ground truth by nearest neighbour (PIL's
+rule, as the evaluator does) and colours outside the palette counted as wrong:
+
+- IoU per class, intersection and union summed over the set (ground-truth ignore
+  pixels dropped from the prediction side), mIoU their mean;
+- dynamic obstacles (panoptic classes 11-19): TP when predicted obstacle pixels, minus
+  the static-obstacle ground truth, inside the instance dilated 7x7 exceed 0.7 of its area;
+- FP: every 8-connected blob of predicted obstacle inside the ground-truth water eroded
+  21x21; F1 from the summed counts;
+- water-edge accuracy: correct pixels in the band where static obstacle and water (each
+  dilated 11x11) meet, away from the dilated dynamic obstacles;
+- Q = mIoU x F1 / 100 (percentages).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+OBSTACLE, WATER, SKY, IGNORE = 0, 1, 2, 255
+STATIC_OBSTACLE = 1
+DYNAMIC_CLASSES = (11, 12, 13, 14, 15, 16, 17, 19)
+MIN_COVERAGE = 0.7
+WE_DILATION, FP_EROSION, OBJECT_DILATION = 11, 21, 7
+
+
+@dataclass
+class LarsFrame:
+    name: str
+    intersection: np.ndarray  # per class
+    union: np.ndarray
+    tp: int
+    fn: int
+    fp: int
+    we_correct: int
+    we_area: int
+    fp_area: int
+    water_area: int
+
+
+def _dilate(mask, size):
+    import cv2
+
+    return cv2.dilate(mask, np.ones((size, size), np.uint8))
+
+
+def _erode(mask, size):
+    import cv2
+
+    return cv2.erode(mask, np.ones((size, size), np.uint8))
+
+
+def resize_like_pil(labels: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Nearest-neighbour resize with PIL's rule, which the LaRS evaluator uses."""
+    from PIL import Image
+
+    if (labels.shape[1], labels.shape[0]) == tuple(size):
+        return labels
+    return np.array(Image.fromarray(labels).resize(size, Image.NEAREST))
+
+
+def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.ndarray, segments: list[dict],
+                   name: str = "") -> LarsFrame:
+    """``prediction``: class ids (255 for colours outside the palette) at any size;
+    ``semantic``: GT 0/1/2/255; ``panoptic``: GT RGB; ``segments``: its segments_info."""
+    import cv2
+
+    h, w = semantic.shape
+    prediction = resize_like_pil(prediction, (w, h))
+    valid = semantic != IGNORE
+    intersection, union = np.zeros(3, np.int64), np.zeros(3, np.int64)
+    for c in (OBSTACLE, WATER, SKY):
+        predicted = (prediction == c) & valid
+        truth = semantic == c
+        intersection[c] = np.count_nonzero(predicted & truth)
+        union[c] = np.count_nonzero(predicted | truth)
+    water = (semantic == WATER).astype(np.uint8)
+    static = (panoptic[..., 0] == STATIC_OBSTACLE).astype(np.uint8)
+    predicted_obstacle = (prediction == OBSTACLE).astype(np.uint8) & ~static  # as the evaluator computes it
+    ids = panoptic[..., 0].astype(np.int64) + 256 * panoptic[..., 1].astype(np.int64) + 65536 * panoptic[..., 2].astype(np.int64)
+    dynamic_near = np.zeros((h, w), np.uint8)
+    tp = fn = 0
+    for segment in segments:
+        if segment["category_id"] not in DYNAMIC_CLASSES:
+            continue
+        instance = (ids == segment["id"]).astype(np.uint8)
+        near = _dilate(instance, OBJECT_DILATION)
+        dynamic_near |= near
+        if np.count_nonzero(predicted_obstacle & near) > MIN_COVERAGE * np.count_nonzero(instance):
+            tp += 1
+        else:
+            fn += 1
+    band = _dilate(static, WE_DILATION) & _dilate(water, WE_DILATION) & (static | water) & ~dynamic_near
+    we_area = int(np.count_nonzero(band))
+    we_correct = int(np.count_nonzero((semantic == prediction) & (band > 0)))
+    water_inner = _erode(water, FP_EROSION)
+    fp_mask = ((prediction == OBSTACLE) * water_inner).astype(np.uint8)
+    count, _ = cv2.connectedComponents(fp_mask)
+    return LarsFrame(name, intersection, union, tp, fn, count - 1, we_correct, we_area,
+                     int(fp_mask.sum()), int(water_inner.sum()))
+
+
+def summarise(frames: list[LarsFrame]) -> dict:
+    """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages)."""
+    intersection = sum(f.intersection for f in frames)
+    union = sum(f.union for f in frames)
+    iou = {name: float(intersection[c] / union[c]) if union[c] else 1.0
+           for c, name in enumerate(("obstacle", "water", "sky"))}
+    miou = float(np.mean(list(iou.values())))
+    tp, fn, fp = (sum(getattr(f, k) for f in frames) for k in ("tp", "fn", "fp"))
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    we_area = sum(f.we_area for f in frames)
+    water = sum(f.water_area for f in frames)
+    return {
+        "protocol": "lars",
+        "frames": len(frames),
+        "segmentation": {"miou": miou, "iou": iou, "q": miou * f1},
+        "water_edge": {"accuracy": sum(f.we_correct for f in frames) / we_area if we_area else 1.0},
+        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": precision, "recall": recall},
+                      "fp_water_share": sum(f.fp_area for f in frames) / water if water else 0.0},
+    }
+
+
+def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error",
+                  progress=None) -> tuple[dict, list[LarsFrame]]:
+    """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
+    import json
+    from pathlib import Path
+
+    from ..imageio import read_image, read_mask
+    from .common import EvaluationError, check_missing
+    from .predictions import read_prediction
+
+    root, predictions = Path(dataset), Path(predictions)
+    listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
+    for path in (listed, annotations_path):
+        if not path.is_file():
+            raise EvaluationError(f"{root}: not a LaRS split folder (no {path.name})")
+    try:
+        data = json.loads(annotations_path.read_text())
+        names = {img["id"]: Path(img["file_name"]).stem for img in data["images"]}
+        annotations = {names[a["image_id"]]: a["segments_info"] for a in data["annotations"]}
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise EvaluationError(f"{annotations_path}: not a LaRS panoptic annotation file ({type(e).__name__}: {e})") from None
+    frames_list = [line.strip() for line in listed.read_text().splitlines() if line.strip()]
+    present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
+    absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
+    check_missing(absent, len(present), missing, predictions)
+    results = []
+    for done, name in enumerate(present, start=1):
+        if name not in annotations:
+            raise EvaluationError(f"{annotations_path}: no panoptic annotation for {name}")
+        semantic = read_mask(root / "semantic_masks" / f"{name}.png")
+        panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
+        prediction = read_prediction(predictions / f"{name}.png", palette, unknown=IGNORE)
+        results.append(evaluate_frame(prediction, semantic, panoptic, annotations[name], name))
+        if progress:
+            progress(done, len(present))
+    summary = summarise(results)
+    summary["missing_predictions"] = len(absent)
+    return summary, results
