@@ -29,9 +29,11 @@ def main() -> None:
     args = parser.parse_args()
     print("| predictions | workers | frames | seconds | frames/s | 8,000 MODS frames |")
     print("|---|---|---|---|---|---|")
-    for speckle, label in ((0.002, "with 0.2% speckle"), (0.0, "no speckle")):
+    for speckle, small, label in ((0.002, None, "1278x958, 0.2% speckle"), (0.0, None, "1278x958, no speckle"),
+                                  (0.0, (512, 384), "512x384 (as WaSR writes)")):
         with tempfile.TemporaryDirectory() as root:
-            dataset, predictions = make_mods_case(root, args.sequences, args.frames, (1278, 958), speckle=speckle)
+            dataset, predictions = make_mods_case(root, args.sequences, args.frames, (1278, 958), speckle=speckle,
+                                                  prediction_size=small)
             n = args.sequences * args.frames
             for workers in (1, 2):
                 start = time.perf_counter()

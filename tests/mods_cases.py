@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from wasr.data.synthetic import generate_sequence
@@ -38,8 +39,10 @@ def perturbed(frame, rng, speckle: float = 0.002) -> np.ndarray:
     return pred
 
 
-def make_mods_case(root, sequences=3, frames=6, size=(256, 192), seed=0, speckle=0.002) -> tuple[Path, Path]:
-    """(dataset folder, predictions folder) with non-exhaustive frames, negative boxes and an ignore mask."""
+def make_mods_case(root, sequences=3, frames=6, size=(256, 192), seed=0, speckle=0.002,
+                   prediction_size=None) -> tuple[Path, Path]:
+    """(dataset folder, predictions folder) with non-exhaustive frames, negative boxes and an ignore mask;
+    ``prediction_size`` (W, H) writes the predictions smaller, as WaSR writes 512x384 masks."""
     root = Path(root)
     facings = ["coast", "harbour", "open sea"]
     seqs = [list(generate_sequence(100 + k, frames, size, facing=facings[k % 3], obstacles=True))
@@ -51,7 +54,10 @@ def make_mods_case(root, sequences=3, frames=6, size=(256, 192), seed=0, speckle
         folder = seq["path"].strip("/").split("/")[0]
         for entry, frame in zip(seq["frames"], truth):
             stem = Path(entry["image_file_name"]).stem
-            write_image(root / "predictions" / folder / f"{stem}.png", MODS_COLOURS[perturbed(frame, rng, speckle)])
+            labels = perturbed(frame, rng, speckle)
+            if prediction_size:
+                labels = cv2.resize(labels, prediction_size, interpolation=cv2.INTER_NEAREST)
+            write_image(root / "predictions" / folder / f"{stem}.png", MODS_COLOURS[labels])
     seqs_json = doc["dataset"]["sequences"]
     seqs_json[0]["frames"][1]["exhaustive"] = 0
     for seq in seqs_json:

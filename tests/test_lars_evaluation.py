@@ -4,11 +4,11 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lars_cases import make_lars_case
 from wasr.evaluation.common import EvaluationError
 from wasr.evaluation.lars import evaluate_frame, evaluate_lars
 
@@ -19,9 +19,13 @@ TOOLKIT = {"IoU_obstacle": 80.64855413951837, "IoU_water": 93.17341839856982, "I
            "F1": 20.51282051282051, "Q": 18.70606205391158}
 
 
+CASE = Path(__file__).parent / "data" / "toolkit_cases"
+
+
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
-    return make_lars_case(tmp_path_factory.mktemp("lars_case"))
+def case():
+    """make_lars_case(seed=1) as committed (tests/data/toolkit_cases/README.md)."""
+    return CASE / "lars", CASE / "lars_predictions"
 
 
 def test_numbers_equal_the_lars_evaluator(case):
@@ -86,3 +90,10 @@ def test_unknown_colours_count_as_wrong():
     prediction[30:, :] = 255  # not a class
     frame = evaluate_frame(prediction, semantic, panoptic, [])
     assert frame.intersection[1] == 15 * 60 and frame.union[1] == 25 * 60
+
+
+def test_the_fixture_generator_still_makes_a_scoreable_split(tmp_path):
+    from lars_cases import make_lars_case
+
+    summary, _ = evaluate_lars(*make_lars_case(tmp_path, frames=2))
+    assert summary["frames"] == 2 and 0 < summary["segmentation"]["miou"] <= 1

@@ -4,13 +4,13 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mods_cases import make_mods_case
 from wasr.evaluation.mods import evaluate_frame
 from wasr.evaluation.common import EvaluationError
 from wasr.evaluation.mods_dataset import evaluate_mods
@@ -25,9 +25,13 @@ from wasr.imageio import read_image, write_image
 TOOLKIT_EDGE_ERRORS = [3.647523, 3.919423, 3.606918, 1.860156, 1.07109, 1.892386] + [0.0] * 12
 
 
+CASE = Path(__file__).parent / "data" / "toolkit_cases"
+
+
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
-    return make_mods_case(tmp_path_factory.mktemp("mods_case"))
+def case():
+    """make_mods_case(seed=0) as committed (tests/data/toolkit_cases/README.md)."""
+    return CASE / "mods", CASE / "mods_predictions"
 
 
 def test_numbers_equal_the_mods_toolkit(case):
@@ -147,3 +151,10 @@ def test_a_perfect_prediction_scores_f1_one_and_no_edge_error(cells, edge_row):
     r = evaluate_frame(prediction, gt, None, HORIZON, 0.0, 0.0, K, None, True, edge_reference="corrected")
     assert (r.tp, r.fp, r.fn) == (len(obstacles), 0, 0)
     assert r.edge_error == 0 and r.edge_misses == 0
+
+
+def test_the_fixture_generator_still_makes_a_scoreable_set(tmp_path):
+    from mods_cases import make_mods_case
+
+    summary, _ = evaluate_mods(*make_mods_case(tmp_path, sequences=1, frames=2))
+    assert summary["frames"] == 2 and summary["water_edge"]["error_px"] >= 0
