@@ -67,5 +67,6 @@ def make_mods_case(root, sequences=3, frames=6, size=(256, 192), seed=0, speckle
     (dataset / "mods.json").write_text(json.dumps(doc))
     ignore = np.zeros((size[1], size[0]), np.uint8)
     ignore[int(size[1] * 0.8):, : size[0] // 3] = 255
-    write_image(dataset / "sequences" / seqs_json[1]["path"].strip("/").split("/")[0] / "ignore_mask.png", ignore)
+    write_image(dataset / "sequences" / seqs_json[min(1, len(seqs_json) - 1)]["path"].strip("/").split("/")[0]
+                / "ignore_mask.png", ignore)
     return dataset, root / "predictions"
