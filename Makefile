@@ -26,6 +26,8 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/horizon.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/synthetic.py
+	$(BIN)/python benchmarks/postprocess.py
+	$(BIN)/python benchmarks/evaluation.py
 	$(BIN)/python benchmarks/training.py
 
 clean:
