@@ -232,29 +232,35 @@ def train(
 
 @app.command()
 def evaluate(
-    protocol: str = typer.Option("mods", help="mods or lars"),
-    dataset: Path = typer.Option(..., help="MODS: the folder with mods.json; LaRS: a split folder (image_list.txt)"),
-    predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; LaRS: <frame>.png (colour or labels)"),
+    protocol: str = typer.Option("mods", help="mods, modd2 or lars"),
+    dataset: Path = typer.Option(..., help="MODS: the folder with mods.json; MODD2: with annotationsV2/; "
+                                 "LaRS: a split folder (image_list.txt)"),
+    predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; MODD2: seqNN/[METHOD/]<frame>_pred.png; "
+                                     "LaRS: <frame>.png (colour or labels)"),
     out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go"),
     palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
     offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
     mapping: Optional[Path] = typer.Option(None, help="sequence mapping file (default: DATASET/sequence_mapping.txt)"),
     calibration: Optional[Path] = typer.Option(None, help="calibration folder (default: DATASET/calibration)"),
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
-    corrected: bool = typer.Option(False, help="fix the toolkit's quirks (horizon test, overshoot, edge reference)"),
-    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel"),
+    corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
+                                   "reference; MODD2: sky holes)"),
+    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel (MODS)"),
+    method: Optional[str] = typer.Option(None, help="MODD2: the method folder inside each seqNN/ folder"),
+    rectified: bool = typer.Option(False, help="MODD2: score against annotationsV2_rectified"),
 ) -> None:
     """Score predictions on a benchmark with the numbers its official toolkit gives."""
     from rich.progress import Progress
 
     from .evaluation.common import EvaluationError
     from .evaluation.lars import evaluate_lars
+    from .evaluation.modd2 import evaluate_modd2
     from .evaluation.mods_dataset import evaluate_mods, frame_rows
     from .evaluation.report import table, write_report
     from .imageio import ImageError
 
-    if protocol not in ("mods", "lars"):
-        _fail(ValueError(f"--protocol {protocol!r}: choose mods or lars (modd2 is not implemented yet)"))
+    if protocol not in ("mods", "modd2", "lars"):
+        _fail(ValueError(f"--protocol {protocol!r}: choose mods, modd2 or lars"))
     fix = "corrected" if corrected else "toolkit"
     missing = "skip" if skip_missing else "error"
     try:
@@ -265,6 +271,9 @@ def evaluate(
                 summary, results = evaluate_mods(dataset, predictions, palette, offsets, mapping, calibration,
                                                  missing=missing, workers=workers, horizon_test=fix, overshoot=fix,
                                                  edge_reference=fix, progress=tick)
+            elif protocol == "modd2":
+                summary, results = evaluate_modd2(dataset, predictions, method, palette, rectified, missing,
+                                                  "enclosed" if corrected else "toolkit", progress=tick)
             else:
                 summary, results = evaluate_lars(dataset, predictions, "lars" if palette == "auto" else palette,
                                                  missing=missing, progress=tick)

@@ -83,11 +83,12 @@ def _diagonal_fill(mask: np.ndarray) -> np.ndarray:
 
 
 def _clean_specks(mask: np.ndarray) -> np.ndarray:
-    """Background pixels with all 8 neighbours foreground become foreground."""
+    """MATLAB's bwmorph(~mask, 'clean'): non-water pixels with no non-water neighbour (outside
+    the image counts as water) become water."""
     import cv2
 
-    neighbours = cv2.filter2D(mask.view(np.uint8), -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT)
-    return mask | (neighbours == 8)
+    others = cv2.filter2D((~mask).view(np.uint8), -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT)
+    return mask | ((~mask) & (others == 1))
 
 
 def water_region(labels: np.ndarray) -> np.ndarray:

@@ -51,6 +51,12 @@ def table(summary: dict) -> str:
             f"{'lars':<10}{summary['frames']:>8}{100 * seg['miou']:>8.1f}{ious:>18}"
             f"{100 * summary['water_edge']['accuracy']:>9.1f}{o['tp']:>6}{o['fp']:>6}{o['fn']:>6}"
             f"{100 * o['f1']:>8.1f}{100 * seg['q']:>7.1f}"])
+    if summary["protocol"] == "modd2":  # the paper's Table I: mu_edg (std), TP, FP, FN, F
+        edge, o = summary["water_edge"], summary["obstacles"]["overall"]
+        mu = f"{edge['error_px']:.1f} ({edge['std_px']:.1f})"
+        return "\n".join([f"{'protocol':<10}{'frames':>8}{'mu_edg px (std)':>18}{'TP':>7}{'FP':>7}{'FN':>7}{'F':>7}",
+                          f"{'modd2':<10}{summary['frames']:>8}{mu:>18}{o['tp']:>7}{o['fp']:>7}{o['fn']:>7}"
+                          f"{100 * o['f1']:>7.1f}"])
     edge = summary["water_edge"]
     o = summary["obstacles"]["overall"]
     lines = [f"{'protocol':<10}{'frames':>8}  {'water edge':<40}{'TP':>7}{'FP':>7}{'FN':>7}{'F1':>8}"]
