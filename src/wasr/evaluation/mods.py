@@ -221,9 +221,9 @@ def evaluate_water_edge(gt: dict, obstacle_labels: np.ndarray, horizon: np.ndarr
     ignore_above = np.arange(h)[:, None] < np.where(top > 0, top, 0)[None, :]
     under_edge = boxes_mask.astype(bool) & ~land.astype(bool)
     labels = obstacle_labels * keep_cols[None, :]
-    first_water = np.argmax(1 - land, axis=0)
-    rows = np.arange(h)[:, None]
-    g = first_water[None, :]
+    first_water = np.argmax(land == 0, axis=0)
+    rows = np.arange(h, dtype=np.int32)[:, None]
+    g = first_water.astype(np.int32)[None, :]
     scored = g > 0
     at_edge = labels[first_water, np.arange(w)][None, :]
     # undershoot: from the true edge down to where the predicted obstacle ends, unless a GT box comes first
@@ -239,14 +239,14 @@ def evaluate_water_edge(gt: dict, obstacle_labels: np.ndarray, horizon: np.ndarr
     ends &= (rows >= 1) & (rows <= g)
     start = np.where(ends.any(0), h - 1 - np.argmax(ends[::-1], axis=0), 1)[None, :]
     over = scored & (at_edge == 0) & (rows >= start) & (rows < g)
-    ou = np.where(under, 2, np.where(over, 1, 0)).astype(np.uint8)
+    ou = (under.view(np.uint8) << 1) | over.view(np.uint8)  # disjoint: the edge pixel is obstacle or not
     bounds = _lower_bounds(labels)
     scored = first_water[first_water > 0]
-    distance = np.full((h, w), np.inf)
+    top = 0
     if len(scored):  # only distances up to EDGE_MISS_PX matter: a band around the edge suffices
         top = max(int(scored.min()) - EDGE_MISS_PX - 1, 0)
         bottom = min(int(scored.max()) + EDGE_MISS_PX + 2, h)
-        distance[top:bottom] = ndimage.distance_transform_edt(~bounds[top:bottom])
+        band = ndimage.distance_transform_edt(~bounds[top:bottom])
     errors, hits, misses = [], 0, 0
     for e in gt["water_edges"]:
         if e["x_axis"].size > 1:
@@ -255,7 +255,7 @@ def evaluate_water_edge(gt: dict, obstacle_labels: np.ndarray, horizon: np.ndarr
             for x in range(lo, hi):
                 g = first_water[x]
                 if g != 0:
-                    d = distance[g if edge_reference == "toolkit" else g - 1, x]
+                    d = band[(g if edge_reference == "toolkit" else g - 1) - top, x]
                     if d > EDGE_MISS_PX:
                         errors.append(float(g))
                         misses += 1
@@ -349,13 +349,13 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     gt = prepare_annotations(gt_frame)
     danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=1.0, range_m=15.0)
     horizon = horizon.astype(np.uint8).copy()
-    obstacle = (prediction == 0).astype(np.float64)
+    obstacle = (prediction == 0).view(np.uint8)
     for o in gt["obstacles"]:
         if o["type"] == "negative":
             x1, y1, x2, y2 = (int(v) for v in o["bbox"])
             obstacle[y1 - 10:min(h, y2 + 10), x1 - 10:x2 + 10] = 0
     if ignore_mask is not None:
-        obstacle = (obstacle.astype(bool) & ~ignore_mask.astype(bool)).astype(np.float64)
+        obstacle = obstacle & (ignore_mask == 0)
     labels, regions, areas = _components(obstacle > 0)
     _erase_boxes((labels, obstacle), regions[areas < AREA_THRESHOLD])  # blobs under the threshold: their whole box is zeroed
     error, hits, misses, ou, land, ignore_above = evaluate_water_edge(gt, labels, horizon, overshoot, edge_reference)
@@ -368,13 +368,13 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     if exhaustive:
         horizon[:, 0] = horizon[:, 1]
         near_horizon = morph(horizon, 101, "dilate")
-        boxes = np.zeros((h, w))
+        boxes = np.zeros((h, w), np.uint8)
         for g in tp + fn:
             x1, y1, x2, y2 = g["bbox"]
             boxes[y1:y2, x1:x2] = 1
-        gt_above = boxes * (1 - morph(horizon, 101, "erode"))
-        candidates = (obstacle * near_horizon).astype(bool) & ~ignore_above
-        fps, fps_d, fp_boxes = check_false_positives(candidates.astype(np.float64), tp + fn, gt_mask, gt_above,
+        gt_above = boxes & (1 - morph(horizon, 101, "erode"))
+        candidates = (obstacle & near_horizon & ~ignore_above).view(np.uint8)
+        fps, fps_d, fp_boxes = check_false_positives(candidates, tp + fn, gt_mask, gt_above,
                                                      horizon, danger, horizon_test)
     return FrameResult(sequence, name, error, hits, misses, int((ou == 1).sum()), int((ou == 2).sum()),
                        len(tp), fps, len(fn), len(tp_d), fps_d, len(fn_d), tp, fp_boxes, fn)
