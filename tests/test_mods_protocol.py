@@ -109,12 +109,29 @@ def test_a_box_straddling_the_edge_removes_its_columns_from_the_edge_score():
     assert r.fp == 0
 
 
-def test_quirk_options_change_only_what_they_name():
-    pred = sea(70, (0, 100))
-    pred[64:68, 150:170] = 0  # a blob just below the horizon, beside no GT
+def test_overshoot_quirk_stops_only_at_the_blob_labelled_one():
+    pred = sea()
+    pred[1:64, :100] = 0  # predicted land ends at row 63, above the annotated last land row (69)
+    pred[0:6, 150:160] = 0  # starts on row 0: the first blob in raster order, label 1
     gt = frame([], [[(0, 69), (99, 69)]])
-    toolkit, corrected = score(pred, gt), score(pred, gt, horizon_test="corrected", overshoot="corrected")
-    assert toolkit.edge_hits == corrected.edge_hits and toolkit.tp == corrected.tp
+    corrected = score(pred, gt, overshoot="corrected")
+    assert corrected.overshoot_px == 7 * 100  # rows 63..69 of the 100 land columns
+    toolkit = score(pred, gt)
+    assert toolkit.overshoot_px == 69 * 100  # no blob 1 above the edge: the toolkit runs up to row 1
+
+
+def test_horizon_test_quirk_uses_the_transposed_box():
+    pred = sea()
+    pred[62:67, 20:100] = 0  # a blob just below the horizon
+    pred[100:108, 60:68] = 0
+    gt = frame([((60, 100, 8, 8), "other")])  # a GT obstacle below it, within 50 px of the horizon
+    pred[100:108, 60:68] = 1  # ...and not detected
+    toolkit = score(pred, gt)
+    corrected = score(pred, gt, horizon_test="corrected")
+    # the toolkit tests the sky in rows 20:100 (so it finds sky) and then the GT boxes below
+    # row 100 in columns 62:67, which hold the obstacle: the blob is not counted
+    assert (toolkit.fp, corrected.fp) == (0, 1)
+    assert toolkit.fn == corrected.fn == 1
 
 
 def test_polygon_fill_matches_scikit_image():
