@@ -97,3 +97,9 @@ def test_the_fixture_generator_still_makes_a_scoreable_split(tmp_path):
 
     summary, _ = evaluate_lars(*make_lars_case(tmp_path, frames=2))
     assert summary["frames"] == 2 and 0 < summary["segmentation"]["miou"] <= 1
+
+
+def test_parallel_workers_give_the_same_numbers(case):
+    serial, _ = evaluate_lars(*case)
+    parallel, _ = evaluate_lars(*case, workers=2)
+    assert parallel == serial

@@ -245,7 +245,7 @@ def evaluate(
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
     corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
                                    "reference; MODD2: sky holes)"),
-    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel (MODS)"),
+    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel"),
     method: Optional[str] = typer.Option(None, help="MODD2: the method folder inside each seqNN/ folder"),
     rectified: bool = typer.Option(False, help="MODD2: score against annotationsV2_rectified"),
 ) -> None:
@@ -273,10 +273,10 @@ def evaluate(
                                                  edge_reference=fix, progress=tick)
             elif protocol == "modd2":
                 summary, results = evaluate_modd2(dataset, predictions, method, palette, rectified, missing,
-                                                  "enclosed" if corrected else "toolkit", progress=tick)
+                                                  "enclosed" if corrected else "toolkit", workers, progress=tick)
             else:
                 summary, results = evaluate_lars(dataset, predictions, "lars" if palette == "auto" else palette,
-                                                 missing=missing, progress=tick)
+                                                 missing=missing, workers=workers, progress=tick)
     except (EvaluationError, ImageError, FileNotFoundError, ValueError) as e:
         _fail(e)
     paths = write_report(summary, frame_rows(results), out)

@@ -18,3 +18,30 @@ def check_missing(absent: list[Path], found: int, missing: str, predictions: Pat
                               "missing='skip').")
     if not found:
         raise EvaluationError(f"{predictions}: no prediction files for this dataset")
+
+
+def run_frames(score, tasks: list, workers: int = 1, progress=None) -> list:
+    """``score(task)`` for every task, in order, on ``workers`` processes; ``progress(done, total)``."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    results = []
+    if workers > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            for done, result in enumerate(pool.map(score, tasks, chunksize=4), start=1):
+                results.append(result)
+                if progress:
+                    progress(done, len(tasks))
+        return results
+    for done, task in enumerate(tasks, start=1):
+        results.append(score(task))
+        if progress:
+            progress(done, len(tasks))
+    return results
+
+
+def group_by(results: list, key, summarise) -> dict:
+    """{group: summarise(its results) without the "protocol" entry}, groups in first-seen order."""
+    groups: dict = {}
+    for r in results:
+        groups.setdefault(key(r), []).append(r)
+    return {name: {k: v for k, v in summarise(members).items() if k != "protocol"} for name, members in groups.items()}

@@ -126,15 +126,23 @@ def summarise(frames: list[LarsFrame]) -> dict:
     }
 
 
-def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error",
+def _score(task) -> LarsFrame:
+    from ..imageio import read_image, read_mask
+    from .predictions import read_prediction
+
+    root, prediction, segments, name, palette = task
+    semantic = read_mask(root / "semantic_masks" / f"{name}.png")
+    panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
+    return evaluate_frame(read_prediction(prediction, palette, unknown=IGNORE), semantic, panoptic, segments, name)
+
+
+def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
     import json
     from pathlib import Path
 
-    from ..imageio import read_image, read_mask
-    from .common import EvaluationError, check_missing
-    from .predictions import read_prediction
+    from .common import EvaluationError, check_missing, run_frames
 
     root, predictions = Path(dataset), Path(predictions)
     listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
@@ -151,16 +159,11 @@ def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "e
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
     absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
     check_missing(absent, len(present), missing, predictions)
-    results = []
-    for done, name in enumerate(present, start=1):
-        if name not in annotations:
-            raise EvaluationError(f"{annotations_path}: no panoptic annotation for {name}")
-        semantic = read_mask(root / "semantic_masks" / f"{name}.png")
-        panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
-        prediction = read_prediction(predictions / f"{name}.png", palette, unknown=IGNORE)
-        results.append(evaluate_frame(prediction, semantic, panoptic, annotations[name], name))
-        if progress:
-            progress(done, len(present))
+    unannotated = [n for n in present if n not in annotations]
+    if unannotated:
+        raise EvaluationError(f"{annotations_path}: no panoptic annotation for {unannotated[0]}")
+    tasks = [(root, predictions / f"{n}.png", annotations[n], n, palette) for n in present]
+    results = run_frames(_score, tasks, workers, progress)
     summary = summarise(results)
     summary["missing_predictions"] = len(absent)
     return summary, results

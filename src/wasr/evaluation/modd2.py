@@ -313,14 +313,24 @@ def read_annotation(path) -> tuple[np.ndarray, np.ndarray]:
     return edge, obstacles
 
 
+def _score(task) -> Modd2Frame:
+    from ..imageio import read_mask
+    from .predictions import read_prediction
+
+    sequence, mat, prediction, boat, palette, sky_holes = task
+    edge, obstacles = read_annotation(mat)
+    return evaluate_frame(read_prediction(prediction, palette), edge, obstacles,
+                          boat_mask=read_mask(boat) if boat else None, name=f"{sequence}/{mat.stem}",
+                          sky_holes=sky_holes)
+
+
 def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str = "auto", rectified: bool = False,
-                   missing: str = "error", sky_holes: str = "toolkit", progress=None) -> tuple[dict, list[Modd2Frame]]:
+                   missing: str = "error", sky_holes: str = "toolkit", workers: int = 1,
+                   progress=None) -> tuple[dict, list[Modd2Frame]]:
     """Score ``predictions/seqNN[/method]/%08dL_pred.png`` against MODD2 ``annotationsV2`` (or ``_rectified``)."""
     from pathlib import Path
 
-    from ..imageio import read_mask
-    from .common import EvaluationError, check_missing
-    from .predictions import read_prediction
+    from .common import EvaluationError, check_missing, group_by, run_frames
 
     root, predictions = Path(dataset), Path(predictions)
     annotations = root / ("annotationsV2_rectified" if rectified else "annotationsV2")
@@ -342,15 +352,8 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
     if not tasks and not absent:
         raise EvaluationError(f"{annotations}: no ground-truth .mat files of the MODD2 sequences")
     check_missing(absent, len(tasks), missing, predictions)
-    results = []
-    for done, (sequence, mat, prediction, boat) in enumerate(tasks, start=1):
-        edge, obstacles = read_annotation(mat)
-        frame = evaluate_frame(read_prediction(prediction, palette), edge, obstacles,
-                               boat_mask=read_mask(boat) if boat else None, name=f"{sequence}/{mat.stem}",
-                               sky_holes=sky_holes)
-        results.append(frame)
-        if progress:
-            progress(done, len(tasks))
+    results = run_frames(_score, [(*t, palette, sky_holes) for t in tasks], workers, progress)
     summary = summarise(results)
     summary["missing_predictions"] = len(absent)
+    summary["sequences"] = group_by(results, lambda r: r.name.split("/")[0], summarise)
     return summary, results

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -14,7 +13,7 @@ from ..geometry import mods_offsets
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
 from ..mods_format import read_mods_json, sequence_folder
-from .common import EvaluationError, check_missing
+from .common import EvaluationError, check_missing, group_by, run_frames
 from .mods import FrameResult, evaluate_frame, summarise
 from .predictions import read_prediction, resize_nearest
 
@@ -99,33 +98,11 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
                           frame["roll"] - roll_offset, frame["pitch"] - pitch_offset, calibration.K, calibration.dist,
                           exhaustive, ignore if ignore.is_file() else None, folder, stem, options))
     check_missing(absent, len(tasks), missing, predictions)
-    results = []
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            for done, result in enumerate(pool.map(_score, tasks, chunksize=4), start=1):
-                results.append(result)
-                if progress:
-                    progress(done, len(tasks))
-    else:
-        for done, task in enumerate(tasks, start=1):
-            results.append(_score(task))
-            if progress:
-                progress(done, len(tasks))
+    results = run_frames(_score, tasks, workers, progress)
     summary = summarise(results)
     summary["missing_predictions"] = len(absent)
-    summary["sequences"] = _per_sequence(results)
+    summary["sequences"] = group_by(results, lambda r: r.sequence, summarise)
     return summary, results
-
-
-def _per_sequence(results: list[FrameResult]) -> dict:
-    by_sequence: dict[str, list[FrameResult]] = {}
-    for r in results:
-        by_sequence.setdefault(r.sequence, []).append(r)
-    out = {}
-    for name, frames in by_sequence.items():
-        s = summarise(frames)
-        out[name] = {"frames": len(frames), "water_edge": s["water_edge"], "obstacles": s["obstacles"]}
-    return out
 
 
 def frame_rows(results) -> list[dict]:

@@ -29,15 +29,21 @@ def write_report(summary: dict, frames: list[dict], out) -> dict[str, Path]:
     if not summary.get("sequences"):
         return paths
     paths["sequences"] = out / "sequences.csv"
-    sequences = [{"sequence": name, "frames": s["frames"], "edge_error_px": round(s["water_edge"]["mean_error_px"], 3),
-                  "robustness": round(s["water_edge"]["robustness"], 4),
-                  **{f"{k}": s["obstacles"]["overall"][k] for k in ("tp", "fp", "fn")},
-                  "f1": round(s["obstacles"]["overall"]["f1"], 4),
-                  **{f"{k}_danger": s["obstacles"]["danger_zone"][k] for k in ("tp", "fp", "fn")},
-                  "f1_danger": round(s["obstacles"]["danger_zone"]["f1"], 4)}
-                 for name, s in summary.get("sequences", {}).items()]
-    write_bytes_atomic(paths["sequences"], _csv(sequences))
+    rows = [{"sequence": name, **_flatten(figures)} for name, figures in summary["sequences"].items()]
+    write_bytes_atomic(paths["sequences"], _csv(rows))
     return paths
+
+
+def _flatten(figures: dict, prefix: str = "") -> dict:
+    """{"water_edge": {"error_px": 1}} -> {"water_edge_error_px": 1}; floats rounded for reading."""
+    flat = {}
+    for key, value in figures.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{name}_"))
+        else:
+            flat[name] = round(value, 5) if isinstance(value, float) else value
+    return flat
 
 
 def table(summary: dict) -> str:
