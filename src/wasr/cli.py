@@ -286,5 +286,60 @@ def evaluate(
     typer.echo(f"wrote {paths['summary']}, " + ", ".join(p.name for key, p in paths.items() if key != "summary"))
 
 
+@app.command()
+def predict(
+    source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, or a MODS folder"),
+    out: Path = typer.Option(..., help="output folder; its tree mirrors SOURCE"),
+    model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
+    weights: Optional[Path] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors)"),
+    palette: str = typer.Option("lars", help="mask colours: lars, mods, modd2, or labels (class ids)"),
+    overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)"),
+    imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)"),
+    roll: Optional[float] = typer.Option(None, help="fixed roll (deg) for the horizon, with --calib"),
+    pitch: Optional[float] = typer.Option(None, help="fixed pitch (deg) for the horizon, with --calib"),
+    calib: Optional[Path] = typer.Option(None, help="camera calibration for horizons from angles"),
+    layout: str = typer.Option("tree", help="tree, or mods: SOURCE is a MODS folder, write what evaluate reads"),
+    masks: bool = typer.Option(False, help="video: also write each frame's mask"),
+    backend: str = typer.Option("auto", help="auto, torch (float32) or torch-bf16"),
+    size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+) -> None:
+    """Segment frames and write masks, overlays and detections (detections.jsonl)."""
+    import time
+
+    from rich.progress import Progress
+
+    from .geometry import load_calibration
+    from .inference.detector import Detector
+    from .inference.predict import is_video, predict_images, predict_mods, predict_video
+
+    if palette not in ("lars", "mods", "modd2", "labels"):
+        _fail(ValueError(f"--palette {palette!r}: choose lars, mods, modd2 or labels"))
+    try:
+        detector = Detector(model, str(weights) if weights else None, backend=backend, size=parse_size(size))
+        camera = load_calibration(calib) if calib else None
+        angles = (lambda name: (roll, pitch)) if roll is not None and pitch is not None else None
+        start = time.perf_counter()
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"predicting ({detector.backend})", total=None)
+            tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
+            if layout == "mods":
+                run = predict_mods(detector, source, out, progress=tick)
+            elif is_video(source):
+                run = predict_video(detector, source, out, palette if palette != "labels" else "lars", masks,
+                                    angles=(lambda frame: (roll, pitch)) if angles else None, calibration=camera,
+                                    progress=tick)
+            else:
+                run = predict_images(detector, source, out, palette, overlay, imu_dir, angles, camera, progress=tick)
+    except (ValueError, FileNotFoundError) as e:
+        _fail(e)
+    seconds = time.perf_counter() - start
+    typer.echo(f"wrote {run.written} frames to {out} ({run.written / seconds:.2f} frames/s, backend {detector.backend})"
+               + (f", skipped {run.skipped} already done" if run.skipped else ""))
+    for problem in run.failed:
+        typer.secho(f"failed: {problem}", fg=typer.colors.YELLOW, err=True)
+    if run.failed:
+        raise typer.Exit(code=1)
+
+
 def main() -> None:
     app()

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .geometry.horizon import HorizonLine
+if TYPE_CHECKING:
+    from .geometry.horizon import HorizonLine
 
 
 def horizon_overlay(image: np.ndarray, line: HorizonLine, mask: np.ndarray | None = None,
@@ -60,3 +63,26 @@ def contact_sheet(pairs: list[tuple[np.ndarray, np.ndarray]], columns: int = 2, 
     rows = [np.concatenate(tiles[i:i + columns] + [blank] * (columns - len(tiles[i:i + columns])), 1)
             for i in range(0, len(tiles), columns)]
     return np.concatenate(rows, 0)
+
+
+def detection_overlay(image: np.ndarray, labels: np.ndarray, scene, alpha: float = 0.35) -> np.ndarray:
+    """The paper's look: water tinted, the water edge in pink, obstacle boxes in yellow."""
+    import cv2
+
+    out = image.copy()
+    water = scene.water if scene.water.shape == labels.shape else labels == 1
+    out[water] = (out[water] * (1 - alpha) + np.array([30, 144, 255]) * alpha).astype(np.uint8)
+    edge = np.array(scene.edge_polyline(), np.float64)
+    if len(edge) > 1:
+        cv2.polylines(out, [np.round(edge).astype(np.int32).reshape(-1, 1, 2)], False, (255, 64, 200), 2)
+    for o in scene.obstacles:
+        x, y, w, h = (int(round(v)) for v in o.bbox)
+        cv2.rectangle(out, (x, y), (x + w - 1, y + h - 1), (255, 220, 0), 2)
+    return out
+
+
+def colour_labels(labels: np.ndarray, palette: str) -> np.ndarray:
+    """Class ids as an RGB mask in one of the evaluation palettes (lars, mods, modd2)."""
+    from .evaluation.predictions import PALETTES
+
+    return np.array(PALETTES[palette], np.uint8)[np.minimum(labels, 2)]

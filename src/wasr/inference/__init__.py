@@ -1,0 +1,1 @@
+"""Inference for users: the Detector and its backends."""

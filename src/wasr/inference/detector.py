@@ -1,0 +1,166 @@
+"""``Detector``: any image in; the full-size label map, probabilities, water edge and obstacles out.
+
+Frames of any size are resized to the working size (512x384 for the WaSR family), the
+logits are upsampled bilinearly back to the frame (``align_corners=False``) and the
+label map is post-processed (:mod:`wasr.postprocess`).  Backends: ``torch`` (float32, the
+reference) and ``torch-bf16`` (bfloat16 autocast with channels-last memory, for CPUs with
+AMX and for GPUs); ``auto`` takes bf16 when its argmax agrees with float32 on at least
+99.5% of the pixels of a generated scene, else float32.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..geometry import Calibration, horizon_mask
+from ..imageio import read_image
+from ..models import build_model
+from ..postprocess import Scene, postprocess
+
+BACKENDS = ("torch", "torch-bf16")
+AGREEMENT_NEEDED = 0.995
+
+
+@dataclass
+class Detection:
+    """One frame's result, at the frame's own size."""
+
+    labels: np.ndarray  # uint8 (H, W): 0 obstacle, 1 water, 2 sky
+    scene: Scene  # water region, water edge, obstacles
+    probabilities: np.ndarray | None = None  # float32 (3, H, W) when asked for
+    imu: np.ndarray | None = None  # the horizon mask used, (H, W)
+
+
+def as_rgb(image, channels: str = "rgb") -> np.ndarray:
+    """A path or an array (H x W grey, H x W x 3 RGB/BGR, H x W x 4 with alpha) as RGB uint8."""
+    if isinstance(image, (str, Path)):
+        return read_image(image)
+    array = np.asarray(image)
+    if array.dtype != np.uint8:
+        if np.issubdtype(array.dtype, np.floating) and array.size and array.max() <= 1.0:
+            array = (array * 255).round()
+        array = np.clip(array, 0, 255).astype(np.uint8)
+    if array.ndim == 2:
+        return np.repeat(array[..., None], 3, axis=2)
+    if array.ndim != 3 or array.shape[2] not in (3, 4):
+        raise ValueError(f"an image must be H x W, H x W x 3 or H x W x 4, got shape {array.shape}")
+    array = array[..., :3]
+    if channels == "bgr":
+        array = array[..., ::-1]
+    elif channels != "rgb":
+        raise ValueError(f"channels must be 'rgb' or 'bgr', got {channels!r}")
+    return np.ascontiguousarray(array)
+
+
+class Detector:
+    """A WaSR model ready to run on frames of any size."""
+
+    def __init__(self, model: str = "wasr_resnet18_imu", weights=None, backend: str = "auto", device: str = "auto",
+                 size: tuple[int, int] = (512, 384)):
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        self.device = torch.device(device)
+        self.net = build_model(model, weights=weights).eval().to(self.device)
+        self.config = self.net.config
+        self.size = tuple(size)
+        self.mean = torch.tensor(self.config.mean, device=self.device).view(1, 3, 1, 1)
+        self.std = torch.tensor(self.config.std, device=self.device).view(1, 3, 1, 1)
+        if backend not in (*BACKENDS, "auto"):
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)} or auto, got {backend!r}")
+        self.agreement = None
+        if backend == "auto":
+            self.agreement = self.measure_agreement("torch-bf16")
+            backend = "torch-bf16" if self.agreement >= AGREEMENT_NEEDED else "torch"
+        self.backend = backend
+        if backend == "torch-bf16":
+            self.net = self.net.to(memory_format=torch.channels_last)
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _tensor(self, rgb: np.ndarray) -> torch.Tensor:
+        import cv2
+
+        w, h = self.size
+        interpolation = cv2.INTER_AREA if rgb.shape[1] > w else cv2.INTER_LINEAR
+        small = cv2.resize(rgb, (w, h), interpolation=interpolation)
+        x = torch.from_numpy(small).to(self.device).permute(2, 0, 1)[None].float() / 255
+        return (x - self.mean) / self.std
+
+    def _imu(self, frame_size, imu_mask, roll, pitch, calibration) -> np.ndarray | None:
+        if not self.config.imu:
+            return None
+        if imu_mask is None:
+            if roll is None or pitch is None or calibration is None:
+                raise ValueError(f"{self.config.name} needs a horizon mask: give imu_mask, or roll, pitch and a "
+                                 f"calibration (or use {self.config.name.removesuffix('_imu')!r})")
+            camera = calibration if isinstance(calibration, Calibration) else Calibration(np.asarray(calibration))
+            camera = camera.for_size(frame_size) if camera.size else camera
+            imu_mask = horizon_mask(roll, pitch, camera.K, frame_size, camera.dist)
+        imu_mask = np.asarray(imu_mask)
+        if imu_mask.shape != (frame_size[1], frame_size[0]):
+            raise ValueError(f"the horizon mask is {imu_mask.shape[1]}x{imu_mask.shape[0]} but the frame is "
+                             f"{frame_size[0]}x{frame_size[1]}")
+        return (imu_mask > 0).astype(np.uint8) if imu_mask.dtype != np.uint8 else np.minimum(imu_mask, 1)
+
+    def _imu_tensor(self, mask: np.ndarray | None):
+        import cv2
+
+        if mask is None:
+            return None
+        small = cv2.resize(mask, self.size, interpolation=cv2.INTER_NEAREST)
+        return torch.from_numpy(small).to(self.device)[None]
+
+    # -- running --------------------------------------------------------------------------
+    def logits(self, x: torch.Tensor, imu, backend: str | None = None) -> torch.Tensor:
+        """Raw stride-4 logits (float32) of a normalised batch."""
+        backend = backend or self.backend
+        with torch.inference_mode():
+            if backend == "torch-bf16":
+                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                    out = self.net(x.contiguous(memory_format=torch.channels_last), imu)["logits"]
+            else:
+                out = self.net(x, imu)["logits"]
+        return out.float()
+
+    def detect(self, image, imu_mask=None, roll=None, pitch=None, calibration=None, channels: str = "rgb",
+               probabilities: bool = False, min_area: float = 25.0) -> Detection:
+        """Segment one frame (a path or an array) and find its water edge and obstacles."""
+        rgb = as_rgb(image, channels)
+        h, w = rgb.shape[:2]
+        imu = self._imu((w, h), imu_mask, roll, pitch, calibration)
+        logits = self.logits(self._tensor(rgb), self._imu_tensor(imu))
+        full = F.interpolate(logits, size=(h, w), mode="bilinear", align_corners=False)
+        labels = full.argmax(1)[0].to(torch.uint8).cpu().numpy()
+        probs = torch.softmax(full, 1)[0].cpu().numpy() if probabilities else None
+        return Detection(labels, postprocess(labels, min_area=min_area), probs, imu)
+
+    def detect_batch(self, images, imu_masks=None, channels: str = "rgb") -> list[Detection]:
+        """Several frames of one size in one forward pass."""
+        frames = [as_rgb(i, channels) for i in images]
+        if len({f.shape for f in frames}) > 1:
+            raise ValueError("detect_batch needs frames of one size; call detect for mixed sizes")
+        h, w = frames[0].shape[:2]
+        masks = [self._imu((w, h), m, None, None, None) for m in (imu_masks or [None] * len(frames))]
+        x = torch.cat([self._tensor(f) for f in frames])
+        imu = torch.cat([self._imu_tensor(m) for m in masks]) if self.config.imu else None
+        full = F.interpolate(self.logits(x, imu), size=(h, w), mode="bilinear", align_corners=False)
+        labels = full.argmax(1).to(torch.uint8).cpu().numpy()
+        return [Detection(lab, postprocess(lab), None, m) for lab, m in zip(labels, masks)]
+
+    def measure_agreement(self, backend: str, frames: int = 2) -> float:
+        """Share of pixels whose class ``backend`` gives as float32 does, on generated scenes."""
+        from ..data.synthetic import generate_scenes
+
+        agree = total = 0
+        for frame in generate_scenes(0, frames, self.size):
+            x = self._tensor(frame.image)
+            imu = self._imu_tensor(frame.horizon) if self.config.imu else None
+            reference = self.logits(x, imu, "torch").argmax(1)
+            other = self.logits(x, imu, backend).argmax(1)
+            agree += int((reference == other).sum())
+            total += reference.numel()
+        return agree / total

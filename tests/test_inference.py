@@ -1,0 +1,129 @@
+"""The Detector and `wasr predict`: any size and channel order in; masks, overlays, detections out."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import wasr
+from wasr.data.synthetic import generate_scenes, generate_sequence
+from wasr.data.synthetic.writers import write_mods, write_video
+from wasr.geometry import Calibration
+from wasr.imageio import read_image, write_image
+from wasr.inference.detector import Detector, as_rgb
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return Detector("wasr_resnet18_imu", backend="torch", size=(128, 96))
+
+
+@pytest.fixture(scope="module")
+def frame():
+    return next(generate_scenes(5, 1, (200, 150)))
+
+
+@pytest.mark.parametrize("size", [(1278, 958), (100, 75), (321, 123)])
+def test_any_frame_size_gives_full_size_labels(detector, size):
+    scene = next(generate_scenes(1, 1, size))
+    result = detector.detect(scene.image, imu_mask=scene.horizon, probabilities=True)
+    assert result.labels.shape == (size[1], size[0]) and result.labels.dtype == np.uint8
+    assert result.probabilities.shape == (3, size[1], size[0])
+    assert np.allclose(result.probabilities.sum(0), 1, atol=1e-4)
+    assert np.array_equal(result.probabilities.argmax(0), result.labels)
+
+
+def test_channel_orders_and_grey_and_alpha(detector, frame):
+    rgb = detector.detect(frame.image, imu_mask=frame.horizon).labels
+    bgr = detector.detect(frame.image[..., ::-1], imu_mask=frame.horizon, channels="bgr").labels
+    assert np.array_equal(rgb, bgr)
+    rgba = np.concatenate([frame.image, np.full(frame.image.shape[:2] + (1,), 255, np.uint8)], 2)
+    assert np.array_equal(detector.detect(rgba, imu_mask=frame.horizon).labels, rgb)
+    grey = frame.image.mean(2).astype(np.uint8)
+    assert as_rgb(grey).shape == frame.image.shape
+    with pytest.raises(ValueError, match="channels must be 'rgb' or 'bgr'"):
+        detector.detect(frame.image, imu_mask=frame.horizon, channels="hsv")
+
+
+def test_horizon_from_roll_pitch_and_calibration(detector, frame):
+    camera = Calibration(frame.K, size=(200, 150))
+    from_angles = detector.detect(frame.image, roll=frame.roll, pitch=frame.pitch, calibration=camera)
+    assert np.array_equal(from_angles.imu, frame.horizon)
+    with pytest.raises(ValueError, match="needs a horizon mask: give imu_mask, or roll, pitch and a calibration"):
+        detector.detect(frame.image)
+    with pytest.raises(ValueError, match="the horizon mask is 10x10 but the frame is 200x150"):
+        detector.detect(frame.image, imu_mask=np.zeros((10, 10), np.uint8))
+
+
+def test_bf16_backend_agrees_with_float32(frame):
+    trained_like = Detector("wasr_resnet18_imu", backend="torch-bf16", size=(128, 96))
+    agreement = trained_like.measure_agreement("torch-bf16", frames=1)
+    assert agreement >= 0.99
+    auto = Detector("wasr_resnet18", backend="auto", size=(128, 96))
+    assert auto.backend in ("torch", "torch-bf16") and auto.agreement is not None
+
+
+def test_batch_equals_single_frames(detector):
+    scenes = list(generate_scenes(2, 2, (160, 120)))
+    batch = detector.detect_batch([s.image for s in scenes], [s.horizon for s in scenes])
+    for result, scene in zip(batch, scenes):
+        assert np.array_equal(result.labels, detector.detect(scene.image, imu_mask=scene.horizon).labels)
+
+
+def run_predict(*args):
+    return subprocess.run([sys.executable, "-m", "wasr", "predict", *map(str, args)], capture_output=True, text=True)
+
+
+def test_predict_a_folder_tree_resumes_and_reports_bad_files(tmp_path):
+    weights = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
+    scenes = list(generate_scenes(3, 3, (160, 120)))
+    for i, s in enumerate(scenes):
+        write_image(tmp_path / "in" / ("a" if i else "b") / f"{s.name}.jpg", s.image)
+    (tmp_path / "in" / "a" / "broken.jpg").write_bytes(b"not an image")
+    out = tmp_path / "out"
+    args = ["--model", "wasr_resnet18", "--weights", weights, "--out", out, "--overlay", "--size", "128x96",
+            "--backend", "torch"]
+    first = run_predict(tmp_path / "in", *args)
+    assert first.returncode == 1 and "broken.jpg: not a readable image" in first.stderr
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png")) == ["a/0002.png", "a/0003.png", "b/0001.png"]
+    assert (out / "overlays" / "a" / "0002.jpg").is_file()
+    lines = [json.loads(line) for line in (out / "detections.jsonl").read_text().splitlines()]
+    assert sorted(line["frame"] for line in lines) == ["a/0002", "a/0003", "b/0001"]
+    assert read_image(out / "b" / "0001.png").shape == (120, 160, 3)
+    with (out / "detections.jsonl").open("a") as f:
+        f.write('{"frame": "a/00')  # a line torn by a kill
+    (out / "a" / "0003.png").unlink()
+    again = run_predict(tmp_path / "in", *args)
+    assert "wrote 1 frames" in again.stdout and "skipped 2 already done" in again.stdout
+    frames = [json.loads(line)["frame"] for line in (out / "detections.jsonl").read_text().splitlines()]
+    assert sorted(frames) == ["a/0002", "a/0003", "a/0003", "b/0001"]  # the torn line is gone
+    assert not list(out.rglob(".*tmp*"))
+
+
+def test_predict_mods_layout_is_what_evaluate_reads(tmp_path):
+    dataset = write_mods([generate_sequence(4, 2, (160, 120))], tmp_path / "mods")
+    weights = wasr.save_weights(wasr.build_model("wasr_resnet18_imu"), tmp_path / "w.safetensors")
+    out = tmp_path / "pred"
+    result = run_predict(dataset, "--layout", "mods", "--model", "wasr_resnet18_imu", "--weights", weights,
+                         "--out", out, "--size", "128x96", "--backend", "torch")
+    assert result.returncode == 0, result.stderr
+    scored = subprocess.run([sys.executable, "-m", "wasr", "evaluate", "--dataset", str(dataset), "--predictions",
+                             str(out), "--out", str(tmp_path / "eval")], capture_output=True, text=True)
+    assert scored.returncode == 0, scored.stderr
+    assert json.loads((tmp_path / "eval" / "summary.json").read_text())["frames"] == 2
+
+
+def test_predict_a_video_writes_an_overlay_video_and_masks(tmp_path):
+    video = write_video(generate_sequence(6, 4, (160, 120)), tmp_path / "run.mp4", fps=5.0)
+    weights = wasr.save_weights(wasr.build_model("wasr_resnet18_imu"), tmp_path / "w.safetensors")
+    result = run_predict(video, "--model", "wasr_resnet18_imu", "--weights", weights, "--out", tmp_path / "o",
+                         "--roll", 0, "--pitch", 0, "--calib", tmp_path / "run_calibration.yaml", "--masks",
+                         "--size", "128x96", "--backend", "torch")
+    assert result.returncode == 0, result.stderr
+    from wasr.data.frames import FrameSource
+
+    assert len(FrameSource(tmp_path / "o" / "run_overlay.mp4")) == 4
+    masks = sorted((tmp_path / "o" / "run").glob("*.png"))
+    assert len(masks) == 4 and read_image(masks[0]).shape == (120, 160, 3)
