@@ -306,7 +306,7 @@ def read_annotation(path) -> tuple[np.ndarray, np.ndarray]:
         annotations = loadmat(path, simplify_cells=True)["annotations"]
         edge = np.asarray(annotations["sea_edge"], float).reshape(-1, 2)
         obstacles = np.asarray(annotations.get("obstacles", []), float).reshape(-1, 4)
-    except (OSError, ValueError, KeyError, TypeError, MatReadError) as e:
+    except (OSError, ValueError, KeyError, TypeError, IndexError, MatReadError) as e:  # scipy versions differ
         raise EvaluationError(f"{path}: not a MODD2 annotation file ({type(e).__name__}: {e})") from None
     if len(edge) < 2:
         raise EvaluationError(f"{path}: the sea edge has {len(edge)} vertices; at least 2 are needed")
