@@ -127,3 +127,30 @@ def test_predict_a_video_writes_an_overlay_video_and_masks(tmp_path):
     assert len(FrameSource(tmp_path / "o" / "run_overlay.mp4")) == 4
     masks = sorted((tmp_path / "o" / "run").glob("*.png"))
     assert len(masks) == 4 and read_image(masks[0]).shape == (120, 160, 3)
+
+
+@pytest.mark.parametrize("name", ["wasr_resnet18_imu", "wasr_resnet101_imu"])
+def test_onnx_export_matches_pytorch_float32(tmp_path, name):
+    import onnxruntime as ort
+    import torch
+
+    from wasr.inference.export import export_onnx
+
+    report = export_onnx(name, tmp_path / "m.onnx", size=(128, 96))
+    assert report.relative_error < 1e-4 and report.argmax_agreement >= 0.995
+    session = ort.InferenceSession(str(report.path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["image", "imu_mask"]
+    batch = session.run(None, {"image": np.zeros((2, 3, 96, 128), np.float32),
+                               "imu_mask": np.ones((2, 96, 128), np.float32)})[0]
+    assert batch.shape == (2, 3, 24, 32)  # dynamic batch
+
+
+def test_onnxruntime_backend_and_cli_export(tmp_path, frame):
+    onnx_detector = Detector("wasr_resnet18_imu", backend="onnxruntime", size=(128, 96))
+    assert onnx_detector.measure_agreement("onnxruntime", frames=1) >= 0.995
+    result = onnx_detector.detect(frame.image, imu_mask=frame.horizon)
+    assert result.labels.shape == (150, 200)
+    out = subprocess.run([sys.executable, "-m", "wasr", "export", "--model", "wasr_resnet18", "--size", "64x48",
+                          "--out", str(tmp_path / "plain.onnx")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "relative error" in out.stdout and (tmp_path / "plain.onnx").is_file()

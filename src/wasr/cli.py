@@ -300,7 +300,7 @@ def predict(
     calib: Optional[Path] = typer.Option(None, help="camera calibration for horizons from angles"),
     layout: str = typer.Option("tree", help="tree, or mods: SOURCE is a MODS folder, write what evaluate reads"),
     masks: bool = typer.Option(False, help="video: also write each frame's mask"),
-    backend: str = typer.Option("auto", help="auto, torch (float32) or torch-bf16"),
+    backend: str = typer.Option("auto", help="auto, torch (float32), torch-bf16 or onnxruntime"),
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
 ) -> None:
     """Segment frames and write masks, overlays and detections (detections.jsonl)."""
@@ -339,6 +339,25 @@ def predict(
         typer.secho(f"failed: {problem}", fg=typer.colors.YELLOW, err=True)
     if run.failed:
         raise typer.Exit(code=1)
+
+
+@app.command()
+def export(
+    out: Path = typer.Option(..., help="the .onnx file to write"),
+    model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
+    weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
+    size: str = typer.Option("512x384", help="WIDTHxHEIGHT the graph is traced at"),
+    dynamic_size: bool = typer.Option(False, help="let height and width vary (multiples of 8)"),
+) -> None:
+    """Export a model to ONNX (dynamic batch) and check it against PyTorch float32."""
+    from .inference.export import export_onnx
+
+    try:
+        report = export_onnx(model, out, str(weights) if weights else None, parse_size(size), dynamic_size)
+    except (ValueError, FileNotFoundError) as e:
+        _fail(e)
+    typer.echo(f"wrote {report.path}: ONNX Runtime vs PyTorch float32 on a generated scene: relative error "
+               f"{report.relative_error:.2e}, argmax agreement {report.argmax_agreement:.2%}")
 
 
 def main() -> None:

@@ -3,9 +3,10 @@
 Frames of any size are resized to the working size (512x384 for the WaSR family), the
 logits are upsampled bilinearly back to the frame (``align_corners=False``) and the
 label map is post-processed (:mod:`wasr.postprocess`).  Backends: ``torch`` (float32, the
-reference) and ``torch-bf16`` (bfloat16 autocast with channels-last memory, for CPUs with
-AMX and for GPUs); ``auto`` takes bf16 when its argmax agrees with float32 on at least
-99.5% of the pixels of a generated scene, else float32.
+reference), ``torch-bf16`` (bfloat16 autocast with channels-last memory, for CPUs with
+AMX and for GPUs) and ``onnxruntime`` (the model exported to ONNX at start-up, CPU);
+``auto`` takes bf16 when its argmax agrees with float32 on at least 99.5% of the pixels
+of a generated scene, else float32.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from ..imageio import read_image
 from ..models import build_model
 from ..postprocess import Scene, postprocess
 
-BACKENDS = ("torch", "torch-bf16")
+BACKENDS = ("torch", "torch-bf16", "onnxruntime")
 AGREEMENT_NEEDED = 0.995
 
 
@@ -79,6 +80,19 @@ class Detector:
         self.backend = backend
         if backend == "torch-bf16":
             self.net = self.net.to(memory_format=torch.channels_last)
+        self._session = self._onnx_session() if backend == "onnxruntime" else None
+
+    def _onnx_session(self):
+        import tempfile
+
+        import onnxruntime as ort
+
+        from .export import export_network
+
+        with tempfile.TemporaryDirectory() as folder:
+            report = export_network(self.net.cpu(), Path(folder) / "model.onnx", self.size)
+            self.net.to(self.device)
+            return ort.InferenceSession(str(report.path), providers=["CPUExecutionProvider"])
 
     # -- inputs ---------------------------------------------------------------------------
     def _tensor(self, rgb: np.ndarray) -> torch.Tensor:
@@ -118,6 +132,9 @@ class Detector:
     def logits(self, x: torch.Tensor, imu, backend: str | None = None) -> torch.Tensor:
         """Raw stride-4 logits (float32) of a normalised batch."""
         backend = backend or self.backend
+        if backend == "onnxruntime":
+            feeds = {"image": x.cpu().numpy()} | ({"imu_mask": imu.float().cpu().numpy()} if imu is not None else {})
+            return torch.from_numpy(self._session.run(None, feeds)[0]).to(self.device)
         with torch.inference_mode():
             if backend == "torch-bf16":
                 with torch.autocast(self.device.type, dtype=torch.bfloat16):

@@ -1,0 +1,90 @@
+"""ONNX export of a WaSR model, with a parity check against PyTorch float32.
+
+The graph takes ``image`` (B x 3 x H x W, normalised float32) and, for ``_imu`` models,
+``imu_mask`` (B x H x W float32, 1 below the horizon) and returns the stride-4 ``logits``.
+The batch axis is dynamic; H and W are fixed at export unless ``dynamic_size``.  No
+resize in the network is antialiased, so every op exports to standard ONNX.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..models import build_model
+
+
+class _Logits(torch.nn.Module):
+    def __init__(self, net):
+        super().__init__()
+        self.net = net
+
+    def forward(self, image, imu_mask=None):
+        return self.net(image, imu_mask)["logits"]
+
+
+@dataclass
+class ExportReport:
+    path: Path
+    relative_error: float  # max |onnx - torch| / max |torch| on a generated scene
+    argmax_agreement: float
+
+
+def _inputs(net, size, batch: int = 1):
+    from ..data.synthetic import generate_scenes
+
+    frames = list(generate_scenes(0, batch, size))
+    mean = torch.tensor(net.config.mean).view(1, 3, 1, 1)
+    std = torch.tensor(net.config.std).view(1, 3, 1, 1)
+    image = (torch.stack([torch.from_numpy(f.image).permute(2, 0, 1) for f in frames]).float() / 255 - mean) / std
+    imu = torch.stack([torch.from_numpy(f.horizon) for f in frames]).float() if net.config.imu else None
+    return image, imu
+
+
+def export_onnx(model: str, path, weights=None, size: tuple[int, int] = (512, 384), dynamic_size: bool = False,
+                opset: int = 17) -> ExportReport:
+    """Write ``model`` (with ``weights``) as ONNX to ``path`` and check it with ONNX Runtime."""
+    return export_network(build_model(model, weights=weights), path, size, dynamic_size, opset)
+
+
+def export_network(net: torch.nn.Module, path, size: tuple[int, int] = (512, 384), dynamic_size: bool = False,
+                   opset: int = 17) -> ExportReport:
+    """Export a built WaSR network (its current weights) and check it with ONNX Runtime."""
+    import onnxruntime as ort
+
+    wrapper = _Logits(net).eval()
+    image, imu = _inputs(net, size)
+    names = ["image"] + (["imu_mask"] if imu is not None else [])
+    axes = {"image": {0: "batch"}, "logits": {0: "batch"}}
+    if imu is not None:
+        axes["imu_mask"] = {0: "batch"}
+    if dynamic_size:
+        axes["image"].update({2: "height", 3: "width"})
+        axes["logits"].update({2: "height4", 3: "width4"})
+        if imu is not None:
+            axes["imu_mask"].update({1: "height", 2: "width"})
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    args = (image, imu) if imu is not None else (image,)
+    try:
+        with warnings.catch_warnings():  # the tracer notes the (static) shape checks of the forward
+            warnings.simplefilter("ignore")
+            torch.onnx.export(wrapper, args, str(temporary), input_names=names, output_names=["logits"],
+                              dynamic_axes=axes, opset_version=opset, dynamo=False)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feeds = {"image": image.numpy()} | ({"imu_mask": imu.numpy()} if imu is not None else {})
+    onnx_logits = session.run(None, feeds)[0]
+    with torch.inference_mode():
+        reference = wrapper(*args).numpy()
+    error = float(np.abs(onnx_logits - reference).max() / max(np.abs(reference).max(), 1e-12))
+    agreement = float((onnx_logits.argmax(1) == reference.argmax(1)).mean())
+    return ExportReport(path, error, agreement)
