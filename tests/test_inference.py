@@ -154,3 +154,21 @@ def test_onnxruntime_backend_and_cli_export(tmp_path, frame):
                           "--out", str(tmp_path / "plain.onnx")], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "relative error" in out.stdout and (tmp_path / "plain.onnx").is_file()
+
+
+def test_macs_scale_with_the_frame_area():
+    from wasr.inference.benchmark import count_macs
+
+    net = wasr.build_model("wasr_resnet18_imu").eval()
+    small, large = count_macs(net, (128, 96)), count_macs(net, (256, 192))
+    assert large == 4 * small and small > 1e9 / 16  # ~50 GMAC at 512x384
+
+
+def test_benchmark_cli_prints_every_backend(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "wasr", "benchmark", "--model", "wasr_resnet18", "--size", "64x48",
+                             "--repeats", "1", "--backend", "torch", "--backend", "torch-bf16"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert "GMAC per frame" in lines[0] and "bf16" in lines[0]
+    assert lines[2].startswith("torch ") and "100.00%" in lines[2] and lines[3].startswith("torch-bf16")

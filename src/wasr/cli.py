@@ -360,5 +360,28 @@ def export(
                f"{report.relative_error:.2e}, argmax agreement {report.argmax_agreement:.2%}")
 
 
+@app.command()
+def benchmark(
+    model: str = typer.Option("wasr_resnet18_imu", help="registered model name"),
+    size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    backend: list[str] = typer.Option(["torch", "torch-bf16", "onnxruntime"], help="backends; the first is the reference"),
+    repeats: int = typer.Option(5, min=1, help="timed runs per backend (after one warm-up)"),
+    weights: Optional[Path] = typer.Option(None, help="checkpoint (agreement is most telling on trained weights)"),
+) -> None:
+    """Latency, fps, GFLOP/s and agreement with float32 of each backend on this machine."""
+    from .inference.benchmark import run_benchmark
+
+    macs, rates, results = run_benchmark(model, parse_size(size), tuple(backend), repeats,
+                                         str(weights) if weights else None)
+    typer.echo(f"{model} at {size}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
+               f"bf16 {rates['bf16']:.0f} GFLOP/s")
+    typer.echo(f"{'backend':<14}{'median ms':>10}{'fps':>8}{'GFLOP/s':>9}{'of matmul':>11}{'argmax':>9}{'rel err':>10}"
+               f"{'speed-up':>10}")
+    base = results[0].median_s
+    for r in results:
+        typer.echo(f"{r.backend:<14}{r.median_s * 1000:>10.1f}{r.fps:>8.2f}{r.gflops:>9.1f}{r.share_of_matmul:>11.0%}"
+                   f"{r.agreement:>9.2%}{r.relative_error:>10.1e}{base / r.median_s:>9.2f}x")
+
+
 def main() -> None:
     app()
