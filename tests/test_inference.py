@@ -161,7 +161,8 @@ def test_macs_scale_with_the_frame_area():
 
     net = wasr.build_model("wasr_resnet18_imu").eval()
     small, large = count_macs(net, (128, 96)), count_macs(net, (256, 192))
-    assert large == 4 * small and small > 1e9 / 16  # ~50 GMAC at 512x384
+    # everything scales with the area but the 1x1 convolutions on pooled (1 x 1) maps
+    assert large == pytest.approx(4 * small, rel=1e-3) and large < 4 * small and small > 1e9 / 16
 
 
 def test_benchmark_cli_prints_every_backend(tmp_path):
