@@ -25,7 +25,7 @@ def frame():
     return next(generate_scenes(5, 1, (200, 150)))
 
 
-@pytest.mark.parametrize("size", [(1278, 958), (100, 75), (321, 123)])
+@pytest.mark.parametrize("size", [(1278, 958), (1920, 1080), (100, 75), (321, 123)])
 def test_any_frame_size_gives_full_size_labels(detector, size):
     scene = next(generate_scenes(1, 1, size))
     result = detector.detect(scene.image, imu_mask=scene.horizon, probabilities=True)
@@ -173,3 +173,16 @@ def test_benchmark_cli_prints_every_backend(tmp_path):
     lines = result.stdout.splitlines()
     assert "GMAC per frame" in lines[0] and "bf16" in lines[0]
     assert lines[2].startswith("torch ") and "100.00%" in lines[2] and lines[3].startswith("torch-bf16")
+
+
+def test_predict_a_glob(tmp_path):
+    weights = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
+    for s in generate_scenes(8, 3, (96, 72)):
+        write_image(tmp_path / "in" / f"frame_{s.name}.jpg", s.image)
+    write_image(tmp_path / "in" / "other.jpg", np.zeros((72, 96, 3), np.uint8))
+    result = run_predict(str(tmp_path / "in" / "frame_*.jpg"), "--model", "wasr_resnet18", "--weights", weights,
+                         "--out", tmp_path / "out", "--palette", "labels", "--size", "96x72", "--backend", "torch")
+    assert result.returncode == 0, result.stderr
+    written = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
+    assert written == ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
+    assert set(np.unique(read_image(tmp_path / "out" / "frame_0001.png"))) <= {0, 1, 2}
