@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from wasr.evaluation.mods import evaluate_frame, morph, polygon_mask, summarise
+from wasr.evaluation.mods import evaluate_frame, summarise
+from wasr.masks import morph, polygon_mask
 
 W, H = 200, 150
 K = np.array([[200.0, 0, 100], [0, 200.0, 60], [0, 0, 1]])
@@ -151,14 +152,14 @@ def test_polygon_fill_matches_scikit_image():
 def test_column_morphology_matches_opencv(size):
     import cv2
 
-    from wasr.evaluation.mods import _ellipse
+    from wasr.masks import ellipse
 
     rng = np.random.default_rng(size)
     for _ in range(20):
         h, w = int(rng.integers(20, 160)), int(rng.integers(20, 160))
         start = np.clip(np.cumsum(rng.integers(-3, 4, w)) + rng.integers(0, h), 0, h)
         mask = (np.arange(h)[:, None] >= start[None, :]).astype(np.uint8)
-        assert np.array_equal(morph(mask, size, "dilate"), cv2.dilate(mask, _ellipse(size)))
-        assert np.array_equal(morph(mask, size, "erode"), cv2.erode(mask, _ellipse(size)))
+        assert np.array_equal(morph(mask, size, "dilate"), cv2.dilate(mask, ellipse(size)))
+        assert np.array_equal(morph(mask, size, "erode"), cv2.erode(mask, ellipse(size)))
     noisy = (rng.random((30, 30)) > 0.5).astype(np.uint8)  # not a horizon mask: OpenCV does it
-    assert np.array_equal(morph(noisy, 5, "dilate"), cv2.dilate(noisy, _ellipse(5)))
+    assert np.array_equal(morph(noisy, 5, "dilate"), cv2.dilate(noisy, ellipse(5)))

@@ -17,7 +17,8 @@ class ImageError(ValueError):
     """A file that is not a readable image or mask."""
 
 
-def _read(path, flags) -> np.ndarray:
+def read_raw(path, flags) -> np.ndarray:
+    """cv2.imdecode of a file with ``flags``; errors name the file."""
     import cv2
 
     path = Path(path)
@@ -34,7 +35,7 @@ def read_image(path) -> np.ndarray:
     """An RGB uint8 array (H, W, 3); grey and 16-bit files are converted."""
     import cv2
 
-    image = _read(path, cv2.IMREAD_COLOR)
+    image = read_raw(path, cv2.IMREAD_COLOR)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
@@ -42,7 +43,7 @@ def read_mask(path) -> np.ndarray:
     """A single-channel uint8 label or 0/1 mask (H, W), read without any conversion."""
     import cv2
 
-    mask = _read(path, cv2.IMREAD_UNCHANGED)
+    mask = read_raw(path, cv2.IMREAD_UNCHANGED)
     if mask.ndim != 2 or mask.dtype != np.uint8:
         raise ImageError(f"{path}: a mask must be a single-channel 8-bit image, "
                          f"got {mask.shape[2] if mask.ndim == 3 else 1} channel(s) of {mask.dtype}")

@@ -1,4 +1,6 @@
-"""Small operations on binary masks shared by the generator, post-processing and evaluation."""
+"""Operations on binary masks shared by the generator, post-processing and the evaluators:
+components, border-touching regions and holes, MATLAB-style diagonal fill and speck
+cleaning, polygon fill with scikit-image's pixel rule, and fast column-wise morphology."""
 
 from __future__ import annotations
 
@@ -18,3 +20,138 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
 def top_rows(mask: np.ndarray) -> np.ndarray:
     """Per column, the first row where ``mask`` is set (-1 where it never is)."""
     return np.where(mask.any(axis=0), np.argmax(mask, axis=0), -1)
+
+
+def ellipse(size: int):
+    """OpenCV's size x size elliptic structuring element."""
+    import cv2
+
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+def column_starts(mask: np.ndarray):
+    """First 1-row per column if every column is 0s then 1s (a horizon mask), else None."""
+    h = mask.shape[0]
+    binary = mask.view(bool) if mask.dtype == np.uint8 and mask.max() <= 1 else mask.astype(bool)
+    start = h - np.count_nonzero(binary, axis=0)
+    if not np.array_equal(binary, np.arange(h)[:, None] >= start[None, :]):
+        return None
+    return start
+
+
+def morph(mask: np.ndarray, size: int, op: str, start: np.ndarray | None = None) -> np.ndarray:
+    """cv2.dilate/erode of a 0/1 uint8 mask by a size x size ellipse (centred anchor).
+
+    For masks whose columns are 0s above 1s, as horizon masks are, the result is computed
+    per column from the element's half-heights (exactly what OpenCV computes, with its
+    default borders); any other mask goes to OpenCV.  ``start``: the mask's
+    :func:`column_starts`, when the caller already has them.
+    """
+    import cv2
+
+    start = column_starts(mask) if start is None else start
+    if start is None:
+        flipped = column_starts(mask[::-1])
+        if flipped is not None:  # 1s above 0s (a land mask): the element is symmetric, so flip
+            return np.ascontiguousarray(morph(np.ascontiguousarray(mask[::-1]), size, op)[::-1])
+        return (cv2.dilate if op == "dilate" else cv2.erode)(mask, ellipse(size))
+    h, w = mask.shape
+    element = ellipse(size)
+    radius = size // 2
+    half = np.array([radius - np.argmax(element[:, j]) if element[:, j].any() else -1 for j in range(size)])
+    big = 10 ** 9  # outside the image OpenCV ignores the neighbours (dilate) or counts them as 1 (erode)
+    padded = np.full(w + 2 * radius, big if op == "dilate" else -big, np.int64)
+    padded[radius:radius + w] = np.where(start == 0, -big, start) if op == "erode" else np.where(start >= h, big, start)
+    best = None
+    for j in range(size):
+        if half[j] < 0:
+            continue
+        shifted = padded[j:j + w] - half[j] if op == "dilate" else padded[j:j + w] + half[j]
+        best = shifted if best is None else (np.minimum(best, shifted) if op == "dilate" else np.maximum(best, shifted))
+    return (np.arange(h)[:, None] >= best[None, :]).astype(np.uint8)
+
+
+def components(mask):
+    """(labels, boxes (N x 4: r0, c0, r1, c1), areas) of the 8-connected components.
+
+    Labels are numbered in raster order of each component's first pixel, as
+    skimage.measure.label numbers them (OpenCV's SAUF scan; equality is tested).
+    """
+    import cv2
+
+    count, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        np.ascontiguousarray(mask, dtype=np.uint8), 8, cv2.CV_32S, cv2.CCL_SAUF)
+    x, y, w, h, area = stats[1:].T
+    return labels, np.stack([y, x, y + h, x + w], 1), area
+
+
+def polygon_mask(rows, cols, shape) -> np.ndarray:
+    """Pixels inside a polygon or on its boundary, as skimage.draw.polygon (>= 0.18) selects them
+    (O'Rourke's crossing test), computed exactly for integer vertices and row by row."""
+    h, w = shape
+    r = np.round(np.asarray(rows, float)).astype(np.int64)
+    c = np.round(np.asarray(cols, float)).astype(np.int64)
+    mask = np.zeros(shape, bool)
+    r0, r1 = max(0, int(r.min())), min(h - 1, int(r.max()))
+    if r1 < r0 or int(c.max()) < 0 or int(c.min()) > w - 1:
+        return mask
+    yi, xi = r[None, :], c[None, :]
+    yj, xj = np.roll(r, 1)[None, :], np.roll(c, 1)[None, :]  # edge (i - 1, i)
+    y = np.arange(r0, r1 + 1, dtype=np.int64)[:, None]
+    dy = yj - yi
+    numerator = (xi * yj - xj * yi) + y * (xj - xi)  # the crossing is at column numerator / dy
+    sign = np.where(dy >= 0, 1, -1)
+    p, q = numerator * sign, np.abs(dy)
+    q_safe = np.where(q == 0, 1, q)
+    right = (yi > y) != (yj > y)
+    left = (yi < y) != (yj < y)
+    n = r1 - r0 + 1
+    offsets = (np.arange(n)[:, None] * (w + 1))
+    k_right = np.clip(np.floor_divide(p - 1, q_safe), -1, w - 1) + 1  # crossing for columns <= k - 1
+    k_left = np.clip(np.floor_divide(p, q_safe) + 1, 0, w)  # crossing for columns >= k
+    hist_r = np.bincount((offsets + k_right)[right], minlength=n * (w + 1)).reshape(n, w + 1)
+    hist_l = np.bincount((offsets + k_left)[left], minlength=n * (w + 1)).reshape(n, w + 1)
+    count_right = np.cumsum(hist_r[:, ::-1], axis=1)[:, ::-1][:, 1:]
+    count_left = np.cumsum(hist_l, axis=1)[:, :w]
+    mask[r0:r1 + 1] = ((count_right & 1) == 1) | ((count_left & 1) == 1)
+    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    mask[r[inside], c[inside]] = True  # vertices
+    return mask
+
+
+def border_regions(mask: np.ndarray):
+    """(4-connected background labels, {side: per-label flag of touching that image border}); label 0 is ``mask``."""
+    import cv2
+
+    count, labels = cv2.connectedComponents((~mask).view(np.uint8), connectivity=4)
+    touches = {side: np.unique(edge) for side, edge in
+               (("top", labels[0]), ("bottom", labels[-1]), ("left", labels[:, 0]), ("right", labels[:, -1]))}
+    flags = {side: np.isin(np.arange(count), ids) for side, ids in touches.items()}
+    return labels, flags
+
+
+def enclosed_holes(mask: np.ndarray) -> np.ndarray:
+    """Background regions of ``mask`` (4-connected) that touch no image border."""
+    labels, touches = border_regions(mask)
+    inside = ~(touches["top"] | touches["bottom"] | touches["left"] | touches["right"])
+    inside[0] = False  # label 0 is the foreground
+    return inside[labels]
+
+
+def diagonal_fill(mask: np.ndarray) -> np.ndarray:
+    """MATLAB's bwmorph 'diag': set a background pixel whose two 4-neighbours at a corner are
+    foreground while the pixel between them, diagonally, is background."""
+    p = np.pad(mask, 1)
+    centre, up, down, left, right = p[1:-1, 1:-1], p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]
+    ul, ur, dl, dr = p[:-2, :-2], p[:-2, 2:], p[2:, :-2], p[2:, 2:]
+    fill = ~centre & ((up & left & ~ul) | (up & right & ~ur) | (down & left & ~dl) | (down & right & ~dr))
+    return mask | fill
+
+
+def clean_specks(mask: np.ndarray) -> np.ndarray:
+    """MATLAB's bwmorph(~mask, 'clean'): non-water pixels with no non-water neighbour (outside
+    the image counts as water) become water."""
+    import cv2
+
+    others = cv2.filter2D((~mask).view(np.uint8), -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT)
+    return mask | ((~mask) & (others == 1))

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .masks import largest_component, top_rows
+from .masks import clean_specks, diagonal_fill, enclosed_holes, largest_component, top_rows
 
 OBSTACLE, WATER, SKY = 0, 1, 2
 
@@ -60,42 +60,11 @@ class Scene:
                 "obstacles": [o.to_dict() for o in self.obstacles]}
 
 
-def _holes(mask: np.ndarray) -> np.ndarray:
-    """Background regions of ``mask`` (4-connected) that do not touch the image border."""
-    import cv2
-
-    count, labels = cv2.connectedComponents((~mask).view(np.uint8), connectivity=4)
-    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    inside = np.ones(count, bool)
-    inside[border] = False
-    inside[0] = False
-    return inside[labels]
-
-
-def _diagonal_fill(mask: np.ndarray) -> np.ndarray:
-    """MATLAB's bwmorph 'diag': set a background pixel whose two 4-neighbours at a corner are
-    foreground while the pixel between them, diagonally, is background."""
-    p = np.pad(mask, 1)
-    centre, up, down, left, right = p[1:-1, 1:-1], p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]
-    ul, ur, dl, dr = p[:-2, :-2], p[:-2, 2:], p[2:, :-2], p[2:, 2:]
-    fill = ~centre & ((up & left & ~ul) | (up & right & ~ur) | (down & left & ~dl) | (down & right & ~dr))
-    return mask | fill
-
-
-def _clean_specks(mask: np.ndarray) -> np.ndarray:
-    """MATLAB's bwmorph(~mask, 'clean'): non-water pixels with no non-water neighbour (outside
-    the image counts as water) become water."""
-    import cv2
-
-    others = cv2.filter2D((~mask).view(np.uint8), -1, np.ones((3, 3), np.float32), borderType=cv2.BORDER_CONSTANT)
-    return mask | ((~mask) & (others == 1))
-
-
 def water_region(labels: np.ndarray) -> np.ndarray:
     """Steps 1 and 2: the navigable water as a bool mask."""
     water = labels == WATER
-    water = water | (_holes(water) & (labels == SKY))
-    return _clean_specks(largest_component(_diagonal_fill(water)))
+    water = water | (enclosed_holes(water) & (labels == SKY))
+    return clean_specks(largest_component(diagonal_fill(water)))
 
 
 def merge_boxes(boxes: np.ndarray, max_distance: float = 1.0) -> list[tuple[np.ndarray, list[int]]]:

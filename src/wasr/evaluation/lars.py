@@ -16,7 +16,9 @@ rule, as the evaluator does) and colours outside the palette counted as wrong:
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -139,9 +141,6 @@ def _score(task) -> LarsFrame:
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
-    import json
-    from pathlib import Path
-
     from .common import EvaluationError, check_missing, run_frames
 
     root, predictions = Path(dataset), Path(predictions)

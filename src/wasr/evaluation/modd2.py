@@ -20,9 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..masks import largest_component
-from ..postprocess import _clean_specks, _diagonal_fill, merge_boxes
-from .mods import _components, polygon_mask
+from ..masks import border_regions, clean_specks, components, diagonal_fill, largest_component, polygon_mask
+from ..postprocess import merge_boxes
 
 MIN_OVERLAP = 0.15
 AREA_THRESHOLD = 25
@@ -39,19 +38,9 @@ class Modd2Frame:
     detections: list = field(default_factory=list)
 
 
-def _background_regions(mask: np.ndarray):
-    import cv2
-
-    count, labels = cv2.connectedComponents((~mask).view(np.uint8), connectivity=4)
-    touches = {side: np.unique(edge) for side, edge in
-               (("top", labels[0]), ("bottom", labels[-1]), ("left", labels[:, 0]), ("right", labels[:, -1]))}
-    flags = {side: np.isin(np.arange(count), ids) for side, ids in touches.items()}
-    return labels, flags
-
-
 def sky_to_water(water: np.ndarray, sky: np.ndarray, mode: str = "toolkit") -> np.ndarray:
     """Water plus the sky pixels the toolkit's hole fills turn into water."""
-    labels, t = _background_regions(water)
+    labels, t = border_regions(water)
     if mode == "toolkit":  # imfill on four paddings: regions that avoid a pair of adjacent borders
         filled = ((~t["bottom"] & ~t["right"]) | (~t["bottom"] & ~t["left"]) | (~t["top"] & ~t["right"]) |
                   (~t["top"] & ~t["left"]))
@@ -79,11 +68,11 @@ def detect(labels: np.ndarray, size=FULL_SIZE, sky_holes: str = "toolkit") -> tu
     h, w = labels.shape
     sx, sy = size[0] / w, size[1] / h
     water = sky_to_water(labels == 1, labels == 2, sky_holes)
-    water = _clean_specks(largest_component(_diagonal_fill(water)))
+    water = clean_specks(largest_component(diagonal_fill(water)))
     if water.all() or not water.any():
         return water, np.zeros((0, 4))
     curve = _boundary_curve(water, (sx, sy))
-    blob_labels, boxes, _ = _components(~water)
+    blob_labels, boxes, _ = components(~water)
     candidates = []
     for i, (r0, c0, r1, c1) in enumerate(boxes, start=1):
         column = np.nonzero((blob_labels[r0, c0:c1] == i))[0]
@@ -132,7 +121,7 @@ def _corner_in(mask: np.ndarray, box) -> bool:
 
 def _fill_holes_against(mask: np.ndarray, open_sides: tuple[str, str]) -> np.ndarray:
     """imfill(padarray(mask, 1 on two sides), 'holes'), cropped: fills background that avoids the other sides."""
-    labels, t = _background_regions(mask)
+    labels, t = border_regions(mask)
     keep = np.zeros(len(t["top"]), bool)
     for side in ("top", "bottom", "left", "right"):
         if side not in open_sides:

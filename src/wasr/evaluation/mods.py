@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..geometry import danger_zone_mask
+from ..masks import column_starts, components, morph, polygon_mask
 
 MIN_OVERLAP = 0.5
 AREA_THRESHOLD = 25
@@ -52,67 +53,6 @@ class FrameResult:
     fn_boxes: list = field(default_factory=list)
 
 
-def _ellipse(size: int):
-    import cv2
-
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-
-
-def _column_starts(mask: np.ndarray):
-    """First 1-row per column if every column is 0s then 1s (a horizon mask), else None."""
-    h = mask.shape[0]
-    binary = mask.view(bool) if mask.dtype == np.uint8 and mask.max() <= 1 else mask.astype(bool)
-    start = h - np.count_nonzero(binary, axis=0)
-    if not np.array_equal(binary, np.arange(h)[:, None] >= start[None, :]):
-        return None
-    return start
-
-
-def morph(mask: np.ndarray, size: int, op: str) -> np.ndarray:
-    """cv2.dilate/erode of a 0/1 uint8 mask by a size x size ellipse (centred anchor).
-
-    For masks whose columns are 0s above 1s, as horizon masks are, the result is computed
-    per column from the element's half-heights (exactly what OpenCV computes, with its
-    default borders); any other mask goes to OpenCV.
-    """
-    import cv2
-
-    start = _column_starts(mask)
-    if start is None:
-        flipped = _column_starts(mask[::-1])
-        if flipped is not None:  # 1s above 0s (a land mask): the element is symmetric, so flip
-            return np.ascontiguousarray(morph(np.ascontiguousarray(mask[::-1]), size, op)[::-1])
-        return (cv2.dilate if op == "dilate" else cv2.erode)(mask, _ellipse(size))
-    h, w = mask.shape
-    element = _ellipse(size)
-    radius = size // 2
-    half = np.array([radius - np.argmax(element[:, j]) if element[:, j].any() else -1 for j in range(size)])
-    big = 10 ** 9  # outside the image OpenCV ignores the neighbours (dilate) or counts them as 1 (erode)
-    padded = np.full(w + 2 * radius, big if op == "dilate" else -big, np.int64)
-    padded[radius:radius + w] = np.where(start == 0, -big, start) if op == "erode" else np.where(start >= h, big, start)
-    best = None
-    for j in range(size):
-        if half[j] < 0:
-            continue
-        shifted = padded[j:j + w] - half[j] if op == "dilate" else padded[j:j + w] + half[j]
-        best = shifted if best is None else (np.minimum(best, shifted) if op == "dilate" else np.maximum(best, shifted))
-    return (np.arange(h)[:, None] >= best[None, :]).astype(np.uint8)
-
-
-def _components(mask):
-    """(labels, boxes (N x 4: r0, c0, r1, c1), areas) of the 8-connected components.
-
-    Labels are numbered in raster order of each component's first pixel, as
-    skimage.measure.label numbers them (OpenCV's SAUF scan; equality is tested).
-    """
-    import cv2
-
-    count, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
-        np.ascontiguousarray(mask, dtype=np.uint8), 8, cv2.CV_32S, cv2.CCL_SAUF)
-    x, y, w, h, area = stats[1:].T
-    return labels, np.stack([y, x, y + h, x + w], 1), area
-
-
 def _erase_boxes(arrays, boxes) -> None:
     """Zero every box (r0, c0, r1, c1) in each array: one-pixel boxes at once, the rest one by one."""
     single = (boxes[:, 2] - boxes[:, 0] == 1) & (boxes[:, 3] - boxes[:, 1] == 1)
@@ -133,40 +73,6 @@ def prepare_annotations(frame: dict) -> dict:
     edges = [{"x_axis": np.round(np.asarray(e["x_axis"], float)), "y_axis": np.round(np.asarray(e["y_axis"], float))}
              for e in frame.get("water_edges", [])]
     return {**frame, "obstacles": obstacles, "water_edges": edges}
-
-
-def polygon_mask(rows, cols, shape) -> np.ndarray:
-    """Pixels inside a polygon or on its boundary, as skimage.draw.polygon (>= 0.18) selects them
-    (O'Rourke's crossing test), computed exactly for integer vertices and row by row."""
-    h, w = shape
-    r = np.round(np.asarray(rows, float)).astype(np.int64)
-    c = np.round(np.asarray(cols, float)).astype(np.int64)
-    mask = np.zeros(shape, bool)
-    r0, r1 = max(0, int(r.min())), min(h - 1, int(r.max()))
-    if r1 < r0 or int(c.max()) < 0 or int(c.min()) > w - 1:
-        return mask
-    yi, xi = r[None, :], c[None, :]
-    yj, xj = np.roll(r, 1)[None, :], np.roll(c, 1)[None, :]  # edge (i - 1, i)
-    y = np.arange(r0, r1 + 1, dtype=np.int64)[:, None]
-    dy = yj - yi
-    numerator = (xi * yj - xj * yi) + y * (xj - xi)  # the crossing is at column numerator / dy
-    sign = np.where(dy >= 0, 1, -1)
-    p, q = numerator * sign, np.abs(dy)
-    q_safe = np.where(q == 0, 1, q)
-    right = (yi > y) != (yj > y)
-    left = (yi < y) != (yj < y)
-    n = r1 - r0 + 1
-    offsets = (np.arange(n)[:, None] * (w + 1))
-    k_right = np.clip(np.floor_divide(p - 1, q_safe), -1, w - 1) + 1  # crossing for columns <= k - 1
-    k_left = np.clip(np.floor_divide(p, q_safe) + 1, 0, w)  # crossing for columns >= k
-    hist_r = np.bincount((offsets + k_right)[right], minlength=n * (w + 1)).reshape(n, w + 1)
-    hist_l = np.bincount((offsets + k_left)[left], minlength=n * (w + 1)).reshape(n, w + 1)
-    count_right = np.cumsum(hist_r[:, ::-1], axis=1)[:, ::-1][:, 1:]
-    count_left = np.cumsum(hist_l, axis=1)[:, :w]
-    mask[r0:r1 + 1] = ((count_right & 1) == 1) | ((count_left & 1) == 1)
-    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-    mask[r[inside], c[inside]] = True  # vertices
-    return mask
 
 
 def _land_mask(edges, shape):
@@ -198,8 +104,10 @@ def _lower_bounds(labels: np.ndarray) -> np.ndarray:
 
 
 def evaluate_water_edge(gt: dict, obstacle_labels: np.ndarray, horizon: np.ndarray, overshoot: str = "toolkit",
-                        edge_reference: str = "toolkit"):
-    """Edge error, hits/misses, the over/undershoot mask, the land mask and the ignore-above mask."""
+                        edge_reference: str = "toolkit", horizon_start: np.ndarray | None = None):
+    """Edge error, hits/misses, the over/undershoot mask, the land mask and the ignore-above mask.
+
+    ``horizon_start``: the horizon mask's column starts, when already known."""
     import cv2
     from scipy import ndimage
 
@@ -216,7 +124,7 @@ def evaluate_water_edge(gt: dict, obstacle_labels: np.ndarray, horizon: np.ndarr
             land[:, x1:x2] = 0
             keep_cols[x1:x2] = False
             land_orig[0:y2, x1:x2] = 1
-    above = ~morph(horizon, 5, "erode").astype(bool) & boxes_mask.astype(bool)
+    above = ~morph(horizon, 5, "erode", horizon_start).astype(bool) & boxes_mask.astype(bool)
     top = above.argmax(0)
     ignore_above = np.arange(h)[:, None] < np.where(top > 0, top, 0)[None, :]
     under_edge = boxes_mask.astype(bool) & ~land.astype(bool)
@@ -299,7 +207,7 @@ def check_true_positives(gt: dict, coverage, obstacle_mask, danger):
 def check_false_positives(mask, gt_list, gt_mask, gt_above, horizon, danger, horizon_test="toolkit"):
     detections = mask.copy()
     detections[gt_mask > 0] = 0
-    labels, regions, areas = _components(detections)
+    labels, regions, areas = components(detections)
     sky = 1 - horizon
     fps, fps_d, boxes = 0, 0, []
     for label, (r0, c0, r1, c1), area in zip(range(1, len(areas) + 1), regions, areas):
@@ -356,9 +264,11 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
             obstacle[y1 - 10:min(h, y2 + 10), x1 - 10:x2 + 10] = 0
     if ignore_mask is not None:
         obstacle = obstacle & (ignore_mask == 0)
-    labels, regions, areas = _components(obstacle > 0)
+    labels, regions, areas = components(obstacle > 0)
     _erase_boxes((labels, obstacle), regions[areas < AREA_THRESHOLD])  # blobs under the threshold: their whole box is zeroed
-    error, hits, misses, ou, land, ignore_above = evaluate_water_edge(gt, labels, horizon, overshoot, edge_reference)
+    start = column_starts(horizon)  # once per frame for the three morphologies of the horizon
+    error, hits, misses, ou, land, ignore_above = evaluate_water_edge(gt, labels, horizon, overshoot, edge_reference,
+                                                                      start)
     gt_mask = (land.astype(bool) | (ou == 2)).astype(np.uint8)
     amount = int(np.ceil(EXPAND_LAND * w))
     gt_mask = morph(gt_mask, 2 * amount + 1, "dilate")
@@ -367,12 +277,15 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     fp_boxes = []
     if exhaustive:
         horizon[:, 0] = horizon[:, 1]
-        near_horizon = morph(horizon, 101, "dilate")
+        if start is not None:
+            start = start.copy()
+            start[0] = start[1]
+        near_horizon = morph(horizon, 101, "dilate", start)
         boxes = np.zeros((h, w), np.uint8)
         for g in tp + fn:
             x1, y1, x2, y2 = g["bbox"]
             boxes[y1:y2, x1:x2] = 1
-        gt_above = boxes & (1 - morph(horizon, 101, "erode"))
+        gt_above = boxes & (1 - morph(horizon, 101, "erode", start))
         candidates = (obstacle & near_horizon & ~ignore_above).view(np.uint8)
         fps, fps_d, fp_boxes = check_false_positives(candidates, tp + fn, gt_mask, gt_above,
                                                      horizon, danger, horizon_test)

@@ -46,10 +46,10 @@ def read_prediction(path, palette: str | None = "auto", unknown: int = 0) -> np.
     """
     import cv2
 
-    from ..imageio import _read
+    from ..imageio import read_raw
 
     path = Path(path)
-    raw = _read(path, cv2.IMREAD_UNCHANGED)
+    raw = read_raw(path, cv2.IMREAD_UNCHANGED)
     if raw.ndim == 2:
         return np.where(raw <= 2, raw, unknown).astype(np.uint8)
     rgb = cv2.cvtColor(raw[..., :3], cv2.COLOR_BGR2RGB)

@@ -86,8 +86,8 @@ def _run(model, size, backends, repeats, weights, generate_scenes):
     for backend in backends:
         detector = Detector(model, weights, backend=backend, size=size)
         macs = macs or count_macs(detector.net, size)
-        x = detector._tensor(frame.image)
-        imu = detector._imu_tensor(frame.horizon) if detector.config.imu else None
+        x = detector.prepare(frame.image)
+        imu = detector.prepare_imu(frame.horizon) if detector.config.imu else None
         detector.logits(x, imu)  # warm-up
         times, logits = [], None
         for _ in range(repeats):

@@ -95,7 +95,8 @@ class Detector:
             return ort.InferenceSession(str(report.path), providers=["CPUExecutionProvider"])
 
     # -- inputs ---------------------------------------------------------------------------
-    def _tensor(self, rgb: np.ndarray) -> torch.Tensor:
+    def prepare(self, rgb: np.ndarray) -> torch.Tensor:
+        """An RGB frame resized to the working size and normalised: 1 x 3 x H x W."""
         import cv2
 
         w, h = self.size
@@ -120,7 +121,8 @@ class Detector:
                              f"{frame_size[0]}x{frame_size[1]}")
         return (imu_mask > 0).astype(np.uint8) if imu_mask.dtype != np.uint8 else np.minimum(imu_mask, 1)
 
-    def _imu_tensor(self, mask: np.ndarray | None):
+    def prepare_imu(self, mask: np.ndarray | None):
+        """A horizon mask resized (nearest) to the working size: 1 x H x W, or None."""
         import cv2
 
         if mask is None:
@@ -149,7 +151,7 @@ class Detector:
         rgb = as_rgb(image, channels)
         h, w = rgb.shape[:2]
         imu = self._imu((w, h), imu_mask, roll, pitch, calibration)
-        logits = self.logits(self._tensor(rgb), self._imu_tensor(imu))
+        logits = self.logits(self.prepare(rgb), self.prepare_imu(imu))
         full = F.interpolate(logits, size=(h, w), mode="bilinear", align_corners=False)
         labels = full.argmax(1)[0].to(torch.uint8).cpu().numpy()
         probs = torch.softmax(full, 1)[0].cpu().numpy() if probabilities else None
@@ -162,8 +164,8 @@ class Detector:
             raise ValueError("detect_batch needs frames of one size; call detect for mixed sizes")
         h, w = frames[0].shape[:2]
         masks = [self._imu((w, h), m, None, None, None) for m in (imu_masks or [None] * len(frames))]
-        x = torch.cat([self._tensor(f) for f in frames])
-        imu = torch.cat([self._imu_tensor(m) for m in masks]) if self.config.imu else None
+        x = torch.cat([self.prepare(f) for f in frames])
+        imu = torch.cat([self.prepare_imu(m) for m in masks]) if self.config.imu else None
         full = F.interpolate(self.logits(x, imu), size=(h, w), mode="bilinear", align_corners=False)
         labels = full.argmax(1).to(torch.uint8).cpu().numpy()
         return [Detection(lab, postprocess(lab), None, m) for lab, m in zip(labels, masks)]
@@ -174,8 +176,8 @@ class Detector:
 
         agree = total = 0
         for frame in generate_scenes(0, frames, self.size):
-            x = self._tensor(frame.image)
-            imu = self._imu_tensor(frame.horizon) if self.config.imu else None
+            x = self.prepare(frame.image)
+            imu = self.prepare_imu(frame.horizon) if self.config.imu else None
             reference = self.logits(x, imu, "torch").argmax(1)
             other = self.logits(x, imu, backend).argmax(1)
             agree += int((reference == other).sum())
