@@ -58,8 +58,8 @@ def test_horizon_from_roll_pitch_and_calibration(detector, frame):
 
 
 def test_bf16_backend_agrees_with_float32(frame):
-    trained_like = Detector("wasr_resnet18_imu", backend="torch-bf16", size=(128, 96))
-    agreement = trained_like.measure_agreement("torch-bf16", frames=1)
+    bf16 = Detector("wasr_resnet18_imu", backend="torch-bf16", size=(128, 96))
+    agreement = bf16.measure_agreement("torch-bf16", frames=1)
     assert agreement >= 0.99
     auto = Detector("wasr_resnet18", backend="auto", size=(128, 96))
     assert auto.backend in ("torch", "torch-bf16") and auto.agreement is not None
