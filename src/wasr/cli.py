@@ -6,8 +6,25 @@ from pathlib import Path
 from typing import Optional
 
 import typer
+from typer.core import TyperGroup
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+from .errors import InputError
+
+#: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
+USER_ERRORS = (InputError, OSError)
+
+
+class _Commands(TyperGroup):
+    """Every command's input errors become ``error: <message>`` and exit status 2, never a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except USER_ERRORS as error:
+            _fail(error)
+
+
+app = typer.Typer(cls=_Commands, add_completion=False, no_args_is_help=True,
                   help="WaSR maritime obstacle detection: models, inference, training, evaluation.")
 
 

@@ -3,7 +3,24 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
+
+from .errors import InputError
+
+
+def inside(root, name, what: str) -> Path:
+    """``root / name`` for a ``name`` read from a dataset file or listing, never outside ``root``.
+
+    An absolute name, or one that climbs with ``..``, is refused with an :class:`InputError`
+    that quotes ``what`` (the file and entry the name came from).  The check is on the
+    name's text, so links inside a dataset keep working.
+    """
+    text = str(name).replace("\\", "/")
+    parts = PurePosixPath(text).parts
+    if not text.strip() or PurePosixPath(text).is_absolute() or PureWindowsPath(text).drive or ".." in parts:
+        raise InputError(f"{what}: {str(name)!r} is not a name inside {root} (absolute, empty or climbing "
+                         "with '..'); refused")
+    return Path(root, *parts)
 
 
 def write_bytes_atomic(path, data: bytes) -> Path:

@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from .files import write_bytes_atomic
+from .errors import InputError
 
 
-class ImageError(ValueError):
+class ImageError(InputError):
     """A file that is not a readable image or mask."""
 
 

@@ -16,11 +16,12 @@ import numpy as np
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
 from ..mods_format import read_mods_json, sequence_folder
+from ..errors import InputError
 
 IGNORE_INDEX = 255
 
 
-class DatasetError(ValueError):
+class DatasetError(InputError):
     """A dataset folder that does not have the expected layout or content."""
 
 

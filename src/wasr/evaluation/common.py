@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import InputError
 
-class EvaluationError(ValueError):
+
+class EvaluationError(InputError):
     """Inputs an evaluation cannot score, with what is wrong."""
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .horizon import _as_distortion, _as_intrinsics, scale_intrinsics
+from ..errors import InputError
 
 _K_KEYS = ("M1", "camera_matrix", "K")
 _D_KEYS = ("D1", "distortion_coefficients", "D")
@@ -46,7 +47,7 @@ class Calibration:
         return Calibration(scale_intrinsics(self.K, self.size, size), self.dist, size, self.source)
 
 
-class CalibrationError(ValueError):
+class CalibrationError(InputError):
     """A calibration file that cannot be read or lacks what is needed."""
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..mods_format import read_mods_json, sequence_folder
+from ..errors import InputError
 
 #: Camera-IMU mounting offsets (pitch, roll) in radians for MODS sequences by their
 #: ``seqNN`` number, from the MODS toolkit's config (bborja/mods_evaluation,
@@ -29,7 +30,7 @@ MODS_MOUNTING_OFFSETS_RAD = (
 )
 
 
-class ImuError(ValueError):
+class ImuError(InputError):
     """An IMU log or reading that cannot be used."""
 
 

@@ -23,12 +23,13 @@ from torch import nn
 
 from ..files import write_bytes_atomic
 from .config import ModelConfig
+from ..errors import InputError
 
 _PREFIXES = ("module.", "model.")  # DDP wrappers, the LightningModule's attribute
 _LISTED = 6  # how many keys an explanation names per kind of problem
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint file cannot be read, or does not fit the model it is loaded into."""
 
 
