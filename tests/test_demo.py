@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import wasr
-from wasr.demo.pipeline import DemoSettings, prepare_folder
+from wasr.demo.pipeline import DemoSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT.parent / "shared" / "samples"

@@ -153,7 +153,7 @@ def test_predict_a_folder_tree_resumes_and_reports_bad_files(tmp_path):
     again = run_predict(tmp_path / "in", *args)
     assert "wrote 1 frames" in again.stdout and "skipped 2 already done" in again.stdout
     frames = [json.loads(line)["frame"] for line in (out / "detections.jsonl").read_text().splitlines()]
-    assert sorted(frames) == ["a/0002", "a/0003", "a/0003", "b/0001"]  # the torn line is gone
+    assert sorted(frames) == ["a/0002", "a/0003", "b/0001"]  # the torn line is gone, a redone frame has one line
     assert not list(out.rglob(".*tmp*"))
 
 
@@ -187,7 +187,7 @@ def test_a_killed_predict_resumes_without_partial_files_or_redoing_frames(tmp_pa
     assert sorted(json.loads(line)["frame"] for line in jsonl.read_text().splitlines()) == names
     assert sorted(p.stem for p in out.glob("*.png")) == names
     assert all(read_image(out / f"{name}.png").shape == (72, 96, 3) for name in names)
-    assert [p for p in out.rglob("*") if p.name.startswith(".")] == []  # no temporary left among the outputs
+    assert [p for p in out.rglob("*") if ".tmp-" in p.name] == []  # no temporary left among the outputs
 
 
 def test_predict_mods_layout_is_what_evaluate_reads(tmp_path):
@@ -214,7 +214,7 @@ def test_predict_a_video_writes_an_overlay_video_and_masks(tmp_path):
 
     overlay = FrameSource(tmp_path / "o" / "run_overlay.mp4")
     assert len(overlay) == 4 and overlay.fps == 5.0  # the source's frame rate
-    assert not list((tmp_path / "o").glob(".*"))
+    assert not list((tmp_path / "o").glob(".*tmp-*"))
     masks = sorted((tmp_path / "o" / "run").glob("*.png"))
     assert len(masks) == 4 and read_image(masks[0]).shape == (120, 160, 3)
 

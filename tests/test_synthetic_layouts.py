@@ -166,7 +166,7 @@ def test_synth_cli_writes_layouts_and_guards_folders(tmp_path):
     assert result.returncode == 0, result.stderr
     assert len(MaSTr1325(out)) == 3 and MaSTr1325(out)[0]["image"].shape == (96, 128, 3)
     again = synth("--layout", "mastr", "--out", out, "--frames", 3)
-    assert again.returncode == 2 and "not empty; give --overwrite" in again.stderr
+    assert again.returncode == 2 and "is not empty" in again.stderr and "give --overwrite" in again.stderr
     assert synth("--layout", "mastr", "--out", out, "--frames", 2, "--overwrite").returncode == 0
     bad = synth("--layout", "coco", "--out", tmp_path / "x")
     assert bad.returncode == 2 and "choose one of mastr, mods, lars, video" in bad.stderr

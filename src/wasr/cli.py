@@ -42,7 +42,9 @@ def parse_size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise typer.BadParameter(f"{text!r}: give the size as WIDTHxHEIGHT, e.g. 512x384") from None
+        width = height = 0
+    if width <= 0 or height <= 0:
+        raise InputError(f"--size {text!r}: give the size as WIDTHxHEIGHT of positive whole numbers, e.g. 512x384")
     return width, height
 
 
@@ -174,11 +176,6 @@ def horizon(
                f"{max(pitches):.2f} deg (after offsets {offsets.roll:.3f}, {offsets.pitch:.3f})")
 
 
-def _check_empty(out: Path, overwrite: bool) -> None:
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        _fail(ValueError(f"{out}: the folder is not empty; give --overwrite to write into it anyway"))
-
-
 @app.command()
 def synth(
     layout: str = typer.Option(..., help="mastr, mods, lars or video"),
@@ -188,21 +185,22 @@ def synth(
     size: str = typer.Option("512x384", help="WIDTHxHEIGHT, e.g. 1278x958"),
     sequences: int = typer.Option(2, min=1, help="MODS: how many sequences"),
     fps: float = typer.Option(10.0, help="frame rate of sequences (mods, video)"),
-    overwrite: bool = typer.Option(False, help="write into a folder that is not empty"),
+    overwrite: bool = typer.Option(False, help="replace an earlier `wasr synth` output in --out (only its files "
+                                   "are removed)"),
 ) -> None:
     """Generate synthetic maritime frames with full ground truth in a real dataset's layout."""
     from rich.progress import Progress
 
     from .data.synthetic import generate_scenes, generate_sequence
     from .data.synthetic.writers import write_lars, write_mastr, write_mods, write_video
+    from .outputs import OutputFolder
 
     layouts = ("mastr", "mods", "lars", "video")
     if layout not in layouts:
         _fail(ValueError(f"--layout {layout!r}: choose one of {', '.join(layouts)}"))
-    _check_empty(out, overwrite)
     size_wh = parse_size(size)
     total = frames * (sequences if layout == "mods" else 1)
-    with Progress(transient=True) as bar:
+    with OutputFolder(out, "synth", overwrite=overwrite), Progress(transient=True) as bar:
         task = bar.add_task(f"synthetic {layout}", total=total)
         tick = lambda done: bar.update(task, completed=done)  # noqa: E731
         if layout == "mastr":
@@ -319,8 +317,9 @@ def evaluate(
 def predict(
     source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, or a MODS folder"),
     out: Path = typer.Option(..., help="output folder; its tree mirrors SOURCE"),
-    model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors)"),
+    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
+    random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)"),
     palette: str = typer.Option("lars", help="mask colours: lars, mods, modd2, or labels (class ids)"),
     overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)"),
     imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)"),
@@ -340,50 +339,55 @@ def predict(
     backend: str = typer.Option("auto", help="auto (the fastest that agrees with float32), torch (float32), "
                                              "torch-bf16, onnxruntime, openvino or openvino-bf16"),
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
+                                   "--out (only files wasr wrote are removed)"),
 ) -> None:
-    """Segment frames and write masks, overlays and detections (detections.jsonl)."""
+    """Segment frames and write masks, overlays and detections (detections.jsonl).
+
+    A rerun into the same --out with the same settings continues where the last one stopped.
+    """
     import time
 
     from rich.progress import Progress
 
     from .data.frames import read_frame_times
-    from .geometry import ImuLog, Offsets, fixed_angles, load_calibration, logged_angles
     from .inference.detector import Detector
+    from .inference.horizons import HorizonSource, require_horizons
     from .inference.predict import is_video, predict_images, predict_mods, predict_video
+    from .models import get_config, model_of
 
     if palette not in ("lars", "mods", "modd2", "labels"):
         _fail(ValueError(f"--palette {palette!r}: choose lars, mods, modd2 or labels"))
-    fixed = roll is not None or pitch is not None
-    if imu_log is not None and fixed:
-        _fail(ValueError("give the angles one way: --imu-log, or --roll and --pitch"))
-    if (imu_log is not None or fixed) and calib is None:
-        _fail(ValueError("horizons from angles need the camera: give --calib"))
-    try:
-        angles = None
-        if imu_log is not None or fixed:
-            logged = (logged_angles(ImuLog.from_csv(imu_log, units=imu_units, max_gap_s=max_gap), clock_offset)
-                      if imu_log is not None else fixed_angles(roll or 0.0, pitch or 0.0))
-            offsets = Offsets(roll_offset, pitch_offset)
-            angles = lambda frame: offsets.apply(*logged(frame))  # noqa: E731
-        times = read_frame_times(frame_times) if frame_times else None
-        detector = Detector(model, str(weights) if weights else None, backend=backend, size=parse_size(size))
-        if detector.trials:
-            typer.echo(f"backend auto chose {detector.backend}: " + "; ".join(map(str, detector.trials)))
-        camera = load_calibration(calib) if calib else None
-        start = time.perf_counter()
-        with Progress(transient=True) as bar:
-            task = bar.add_task(f"predicting ({detector.backend})", total=None)
-            tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
-            if layout == "mods":
-                run = predict_mods(detector, source, out, progress=tick)
-            elif is_video(source):
-                run = predict_video(detector, source, out, palette if palette != "labels" else "lars", masks,
-                                    angles=angles, calibration=camera, progress=tick)
-            else:
-                run = predict_images(detector, source, out, palette, overlay, imu_dir, angles, camera, times,
-                                     progress=tick)
-    except (ValueError, FileNotFoundError, ImportError) as e:
-        _fail(e)
+    if layout not in ("tree", "mods"):
+        _fail(ValueError(f"--layout {layout!r}: choose tree or mods"))
+    if weights is None and not random_weights:
+        _fail(ValueError("give --weights (a checkpoint); random weights are never what a prediction needs "
+                         "(--random-weights --model NAME runs them anyway, to try the pipeline)"))
+    if weights is not None and random_weights:
+        _fail(ValueError("give --weights or --random-weights, not both"))
+    if random_weights and model is None:
+        _fail(ValueError("--random-weights needs --model NAME"))
+    working_size = parse_size(size)
+    horizons = HorizonSource.from_options(imu_dir, calib, imu_log, roll, pitch, imu_units, clock_offset, max_gap,
+                                          roll_offset, pitch_offset, frame_times)
+    times = read_frame_times(frame_times) if frame_times else None
+    name = model or model_of(weights)
+    if layout != "mods":  # a MODS folder brings its horizon masks
+        require_horizons(get_config(name), horizons, video=is_video(source))
+    detector = Detector(name, str(weights) if weights else None, backend=backend, size=working_size)
+    if detector.trials:
+        typer.echo(f"backend auto chose {detector.backend}: " + "; ".join(map(str, detector.trials)))
+    start = time.perf_counter()
+    with Progress(transient=True) as bar:
+        task = bar.add_task(f"predicting ({detector.backend})", total=None)
+        tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
+        if layout == "mods":
+            run = predict_mods(detector, source, out, overwrite, progress=tick)
+        elif is_video(source):
+            run = predict_video(detector, source, out, palette if palette != "labels" else "lars", masks,
+                                horizons, overwrite, progress=tick)
+        else:
+            run = predict_images(detector, source, out, palette, overlay, horizons, times, overwrite, progress=tick)
     seconds = time.perf_counter() - start
     typer.echo(f"wrote {run.written} frames to {out} ({run.written / seconds:.2f} frames/s, backend {detector.backend})"
                + (f", skipped {run.skipped} already done" if run.skipped else ""))

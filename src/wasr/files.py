@@ -23,6 +23,17 @@ def inside(root, name, what: str) -> Path:
     return Path(root, *parts)
 
 
+def sha256(path, chunk: int = 1 << 20) -> str:
+    """The hex SHA-256 digest of a file's bytes."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def write_bytes_atomic(path, data: bytes) -> Path:
     """Write ``data`` under a temporary name beside ``path``, then rename it into place."""
     path = Path(path)

@@ -19,7 +19,6 @@ import json
 import logging
 import os
 import platform
-import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..files import write_bytes_atomic
+from ..outputs import OutputFolder
 
 MODEL = "wasr_resnet18_imu"
 VARIANTS = {  # the paper's Table II: the full model and its two ablations
@@ -36,7 +36,6 @@ VARIANTS = {  # the paper's Table II: the full model and its two ablations
     "WaSR_NOIMU": {"imu": False, "separation_weight": 0.01},
     "WaSR_NOSEP": {"imu": True, "separation_weight": 0.0},
 }
-OUTPUTS = ("data", "train", "predictions", "evaluation", "gallery", "samples", "demo.json", "report.html")
 
 
 @dataclass
@@ -70,24 +69,6 @@ class DemoResult:
     out: Path
     report: Path
     rows: list[dict] = field(default_factory=list)  # one per scored model, as in the report's table
-
-
-def prepare_folder(out: Path, overwrite: bool) -> None:
-    """Refuse a folder holding anything but an earlier demo; with ``overwrite`` clear that demo."""
-    if not out.exists():
-        return
-    entries = {p.name for p in out.iterdir()}
-    if not entries:
-        return
-    if not overwrite:
-        raise FileExistsError(f"{out}: not empty; give --overwrite to replace an earlier demo there")
-    foreign = entries - set(OUTPUTS)
-    if foreign:
-        raise FileExistsError(f"{out}: holds files the demo did not write ({', '.join(sorted(foreign)[:5])}); "
-                              "choose another --out")
-    for name in entries:
-        path = out / name
-        shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 def write_recipe(path: Path, settings: DemoSettings, data: Path, variant: str) -> Path:
@@ -192,7 +173,16 @@ def _samples(detector, samples: Path | None, folder: Path) -> dict:
 
 def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = False, workers: int = 2,
              say: Callable[[str], None] = print) -> DemoResult:
-    """Run the whole demo into ``out`` and write ``report.html``; ``say`` gets a line per stage."""
+    """Run the whole demo into ``out`` and write ``report.html``; ``say`` gets a line per stage.
+
+    ``out`` is an :class:`~wasr.outputs.OutputFolder`: ``overwrite`` replaces an earlier
+    demo there, removing only the files that demo wrote.
+    """
+    with OutputFolder(out, "demo", overwrite=overwrite) as folder:
+        return _run_demo(Path(out), settings, workers, say, folder)
+
+
+def _run_demo(out: Path, settings: DemoSettings, workers: int, say, folder: OutputFolder) -> DemoResult:
     import torch
 
     from ..data.synthetic import generate_scenes, generate_sequence
@@ -202,8 +192,6 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
     from ..training.trainer import train
     from .report import write_demo_report
 
-    out = Path(out)
-    prepare_folder(out, overwrite)
     logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", module="lightning")  # its advice on logging intervals and loggers
     timings: dict[str, float] = {}
@@ -211,6 +199,7 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
 
     def stage(name: str):
         timings[name] = time.perf_counter() - started - sum(timings.values())
+        folder.record()
 
     mastr, mods = out / "data" / "mastr", out / "data" / "mods"
     say(f"[1/6] generating {settings.train_frames} training frames ({settings.train_size[0]}x{settings.train_size[1]}, "

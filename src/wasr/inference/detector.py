@@ -21,9 +21,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..errors import InputError
+from ..files import sha256
 from ..geometry import Calibration, horizon_mask
 from ..imageio import read_image
 from ..models import build_model
+from ..models.contract import check_size
 from ..postprocess import Scene, postprocess
 from . import backends as runtimes
 
@@ -83,9 +86,12 @@ class Detector:
         if device == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         self.device = torch.device(device)
+        self.size = tuple(int(v) for v in size)
         self.net = build_model(model, weights=weights).eval().to(self.device)
+        check_size(self.size[1], self.size[0], self.net.size_multiple, self.net.size_reason)
         self.config = self.net.config
-        self.size = tuple(size)
+        self.weights = Path(weights) if weights is not None else None
+        self._weights_digest = None
         self.mean = torch.tensor(self.config.mean, device=self.device).view(1, 3, 1, 1)
         self.std = torch.tensor(self.config.std, device=self.device).view(1, 3, 1, 1)
         if backend != "auto":
@@ -101,6 +107,18 @@ class Detector:
             backend = self._choose(runtimes.available_backends(self.device))
         self.backend = backend
         self._runner(backend)  # built now, so that a failing conversion shows at once
+
+    @property
+    def weights_digest(self) -> str | None:
+        """SHA-256 of the weights file (None for random weights), computed once."""
+        if self._weights_digest is None and self.weights is not None:
+            self._weights_digest = sha256(self.weights)
+        return self._weights_digest
+
+    @property
+    def precision(self) -> str:
+        """The arithmetic of the chosen backend: ``bf16`` or ``float32``."""
+        return "bf16" if self.backend.endswith("bf16") else "float32"
 
     def _runner(self, backend: str):
         if backend not in self._runners:
@@ -160,14 +178,14 @@ class Detector:
             return None
         if imu_mask is None:
             if roll is None or pitch is None or calibration is None:
-                raise ValueError(f"{self.config.name} needs a horizon mask: give imu_mask, or roll, pitch and a "
+                raise InputError(f"{self.config.name} needs a horizon mask: give imu_mask, or roll, pitch and a "
                                  f"calibration (or use {self.config.name.removesuffix('_imu')!r})")
             camera = calibration if isinstance(calibration, Calibration) else Calibration(np.asarray(calibration))
             camera = camera.for_size(frame_size) if camera.size else camera
             imu_mask = horizon_mask(roll, pitch, camera.K, frame_size, camera.dist)
         imu_mask = np.asarray(imu_mask)
         if imu_mask.shape != (frame_size[1], frame_size[0]):
-            raise ValueError(f"the horizon mask is {imu_mask.shape[1]}x{imu_mask.shape[0]} but the frame is "
+            raise InputError(f"the horizon mask is {imu_mask.shape[1]}x{imu_mask.shape[0]} but the frame is "
                              f"{frame_size[0]}x{frame_size[1]}")
         return (imu_mask > 0).astype(np.uint8) if imu_mask.dtype != np.uint8 else np.minimum(imu_mask, 1)
 

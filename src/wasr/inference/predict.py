@@ -1,9 +1,14 @@
 """``wasr predict``: masks, overlays and detections for an image, a folder, a glob, a video or a MODS set.
 
-Resumable: a frame whose outputs exist is skipped, and every file is written under a
-temporary name and renamed; temporaries left by a killed run are deleted when the next
-run starts.  A frame that cannot be read is reported by name and the
-run goes on.
+Each run opens its ``out`` folder as a :class:`wasr.outputs.OutputFolder` whose settings
+hold everything that changes an output (the model, the weights' digest, the working size,
+the backend's precision, the palette, the overlays, the horizon source, the source
+itself).  A rerun with the same settings is resumable: a frame whose outputs exist is
+skipped; a rerun with other settings is refused unless ``overwrite``, which replaces the
+earlier outputs.  Every file is written under a temporary name and renamed, and
+detections.jsonl is rewritten atomically; a second run into the same folder is refused
+while the first one runs.  A frame that cannot be read is reported by name and the run
+goes on.
 """
 
 from __future__ import annotations
@@ -15,13 +20,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
+from .. import __version__
 from ..data.frames import IMAGE_SUFFIXES, VIDEO_SUFFIXES, Frame, FrameSource, frame_time
-from ..files import remove_stale_temporaries
-from ..geometry.batch import AngleSource
+from ..errors import InputError
+from ..files import inside, write_bytes_atomic
 from ..imageio import ImageError, read_image, read_mask, write_image
+from ..outputs import OutputFolder
 from ..viz import colour_labels, detection_overlay
 from .detector import Detector
+from .horizons import HorizonSource, require_horizons
 
 
 @dataclass
@@ -36,6 +43,8 @@ def _sources(source: str) -> tuple[Path, list[Path]]:
     path = Path(source)
     if path.is_dir():
         files = sorted(p for p in path.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith("."))
+        if not files:
+            raise InputError(f"{path}: no images ({', '.join(IMAGE_SUFFIXES)}) in this folder or below it")
         return path, files
     if path.is_file():
         return path.parent, [path]
@@ -46,6 +55,13 @@ def _sources(source: str) -> tuple[Path, list[Path]]:
     return root, files
 
 
+def run_settings(detector: Detector, source, **outputs) -> dict:
+    """Everything that changes a prediction run's files: the model, weights, size, precision, source and ``outputs``."""
+    return {"wasr": __version__, "model": detector.config.name, "weights": detector.weights_digest,
+            "size": list(detector.size), "precision": detector.precision, "source": str(Path(source).resolve()),
+            **outputs}
+
+
 def _mask(labels, palette):
     return labels if palette == "labels" else colour_labels(labels, palette)
 
@@ -54,56 +70,60 @@ def _detections_record(name: str, detection) -> str:
     return json.dumps({"frame": name, **detection.scene.to_dict()})
 
 
-def _done_names(jsonl: Path) -> set[str]:
-    """Frames already in detections.jsonl; a torn last line from a killed run is dropped."""
-    if not jsonl.is_file():
-        return set()
-    names, kept = set(), []
-    for line in jsonl.read_text().splitlines():
-        try:
-            names.add(json.loads(line)["frame"])
-            kept.append(line)
-        except (json.JSONDecodeError, KeyError):
-            continue
-    jsonl.write_text("".join(f"{line}\n" for line in kept))
-    return names
+def _read_records(jsonl: Path) -> dict[str, str]:
+    """{frame: its line} of detections.jsonl; a torn last line from a killed run is dropped."""
+    records = {}
+    if jsonl.is_file():
+        for line in jsonl.read_text().splitlines():
+            try:
+                records[json.loads(line)["frame"]] = line
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue
+    return records
 
 
 def predict_images(detector: Detector, source: str, out, palette: str = "lars", overlay: bool = False,
-                   imu_dir=None, angles: AngleSource | None = None, calibration=None,
-                   frame_times: dict[str, float] | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> PredictRun:
+                   horizons: HorizonSource | None = None, frame_times: dict[str, float] | None = None,
+                   overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> PredictRun:
     """Predict every image of ``source``; outputs mirror its tree under ``out``.
 
-    Horizon masks come from ``imu_dir`` (same relative names, .png) or from ``angles`` of each
-    frame (its time from ``frame_times`` or a numeric name) and ``calibration``.
+    Horizon masks (IMU models) come from ``horizons``: masks with the frames' relative
+    names, or angles at each frame's time (from ``frame_times`` or a numeric name).
     """
     out = Path(out)
     root, files = _sources(source)
+    settings = run_settings(detector, source, palette=palette, overlay=overlay,
+                            horizon=require_horizons(detector.config, horizons))
+    with OutputFolder(out, "predict", settings, overwrite=overwrite, resumable=True):
+        return _predict_files(detector, root, files, out, palette, overlay, horizons, frame_times, progress)
+
+
+def _predict_files(detector, root, files, out, palette, overlay, horizons, frame_times, progress) -> PredictRun:
     jsonl = out / "detections.jsonl"
-    remove_stale_temporaries(out)
-    done = _done_names(jsonl)
+    records = _read_records(jsonl)
+    names = [file.relative_to(root).with_suffix("").as_posix() for file in files]
+
+    def done(name: str) -> bool:
+        return (name in records and (out / f"{name}.png").is_file()
+                and (not overlay or (out / "overlays" / f"{name}.jpg").is_file()))
+
+    kept = [records[name] for name in names if done(name)]  # frames to redo lose their old line
+    write_bytes_atomic(jsonl, "".join(f"{line}\n" for line in kept).encode())
     run = PredictRun()
-    out.mkdir(parents=True, exist_ok=True)
     with jsonl.open("a") as log:
-        for count, file in enumerate(files, start=1):
-            name = file.relative_to(root).with_suffix("").as_posix()
-            mask_path = out / f"{name}.png"
-            if name in done and mask_path.is_file() and (not overlay or (out / "overlays" / f"{name}.jpg").is_file()):
+        for count, (file, name) in enumerate(zip(files, names), start=1):
+            if done(name):
                 run.skipped += 1
             else:
                 try:
                     image = read_image(file)
-                    imu = None
-                    if detector.config.imu and imu_dir is not None:
-                        imu = read_mask(Path(imu_dir) / f"{name}.png")
                     frame = Frame(name, count - 1, frame_time(file.stem, frame_times), image)
-                    roll, pitch = angles(frame) if angles and imu is None else (None, None)
-                    detection = detector.detect(image, imu_mask=imu, roll=roll, pitch=pitch, calibration=calibration)
-                except (ImageError, FileNotFoundError, ValueError) as e:
+                    inputs = horizons.inputs(frame) if horizons and detector.config.imu else {}
+                    detection = detector.detect(image, **inputs)
+                except (InputError, FileNotFoundError) as e:
                     run.failed.append(str(e))
                 else:
-                    write_image(mask_path, _mask(detection.labels, palette))
+                    write_image(out / f"{name}.png", _mask(detection.labels, palette))
                     if overlay:
                         write_image(out / "overlays" / f"{name}.jpg",
                                     detection_overlay(image, detection.labels, detection.scene))
@@ -115,72 +135,88 @@ def predict_images(detector: Detector, source: str, out, palette: str = "lars", 
     return run
 
 
-def predict_mods(detector: Detector, dataset, out, progress=None) -> PredictRun:
+def predict_mods(detector: Detector, dataset, out, overwrite: bool = False, progress=None) -> PredictRun:
     """Predictions for a MODS folder as ``wasr evaluate --protocol mods`` reads them:
     ``out/<sequence>/<frame>.png`` in the MODS palette, horizon masks from ``imus/``."""
     from ..mods_format import read_mods_json, sequence_folder
 
     root, out = Path(dataset), Path(out)
-    remove_stale_temporaries(out)
-    frames = [(sequence_folder(seq), Path(f["image_file_name"]).stem, f["image_file_name"])
-              for seq in read_mods_json(root / "mods.json") for f in seq["frames"]]
+    annotations = root / "mods.json"
+    frames = []
+    for number, seq in enumerate(read_mods_json(annotations), start=1):
+        folder = sequence_folder(seq)
+        for f in seq["frames"]:
+            file = inside(root / "sequences" / folder / "frames", f["image_file_name"],
+                          f"{annotations}, sequence {number}: image_file_name")
+            frames.append((folder, file))
+    settings = run_settings(detector, root, layout="mods", palette="mods")
     run = PredictRun()
-    for count, (folder, stem, file) in enumerate(frames, start=1):
-        target = out / folder / f"{stem}.png"
-        if target.is_file():
-            run.skipped += 1
-        else:
-            try:
-                sequence = root / "sequences" / folder
-                imu = read_mask(sequence / "imus" / f"{stem}.png") if detector.config.imu else None
-                detection = detector.detect(read_image(sequence / "frames" / file), imu_mask=imu)
-            except (ImageError, FileNotFoundError, ValueError) as e:
-                run.failed.append(str(e))
+    with OutputFolder(out, "predict", settings, overwrite=overwrite, resumable=True):
+        for count, (folder, file) in enumerate(frames, start=1):
+            target = out / folder / f"{file.stem}.png"
+            if target.is_file():
+                run.skipped += 1
             else:
-                write_image(target, _mask(detection.labels, "mods"))
-                run.written += 1
-        if progress:
-            progress(count, len(frames))
+                try:
+                    imus = root / "sequences" / folder / "imus"
+                    imu = read_mask(imus / f"{file.stem}.png") if detector.config.imu else None
+                    detection = detector.detect(read_image(file), imu_mask=imu)
+                except (InputError, FileNotFoundError) as e:
+                    run.failed.append(str(e))
+                else:
+                    write_image(target, _mask(detection.labels, "mods"))
+                    run.written += 1
+            if progress:
+                progress(count, len(frames))
     return run
 
 
 def predict_video(detector: Detector, video, out, palette: str = "lars", masks: bool = False,
-                  angles: AngleSource | None = None, calibration=None, progress=None) -> PredictRun:
-    """An overlay video ``out/<stem>_overlay.mp4`` (and per-frame masks with ``masks``)."""
+                  horizons: HorizonSource | None = None, overwrite: bool = False, progress=None) -> PredictRun:
+    """An overlay video ``out/<stem>_overlay.mp4`` (and per-frame masks with ``masks``).
+
+    A video that ends before the frame count its container announces (a truncated file)
+    is reported in ``failed``; what was read is written.
+    """
     import cv2
 
     video, out = Path(video), Path(out)
     source = FrameSource(video)
-    remove_stale_temporaries(out)
-    out.mkdir(parents=True, exist_ok=True)
+    settings = run_settings(detector, video, palette=palette, masks=masks,
+                            horizon=require_horizons(detector.config, horizons, video=True))
     target = out / f"{video.stem}_overlay.mp4"
     temporary = out / f".{video.stem}_overlay.tmp-{os.getpid()}.mp4"  # the suffix tells OpenCV the container
     writer, run, completed = None, PredictRun(), False
-    try:
-        for count, frame in enumerate(source, start=1):
-            roll, pitch = angles(frame) if angles else (None, None)
-            detection = detector.detect(frame.image, roll=roll, pitch=pitch, calibration=calibration)
-            picture = detection_overlay(frame.image, detection.labels, detection.scene)
-            if writer is None:
-                h, w = picture.shape[:2]
-                writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), source.fps or 10.0, (w, h))
-            writer.write(cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
-            if masks:
-                write_image(out / video.stem / f"{frame.name}.png", _mask(detection.labels, palette))
-            run.written += 1
-            if progress:
-                progress(count, len(source))
-        completed = True
-    finally:
-        if writer is not None:
-            writer.release()
-        if completed and run.written:
-            temporary.replace(target)
-        temporary.unlink(missing_ok=True)
+    with OutputFolder(out, "predict", settings, overwrite=overwrite, resumable=True):
+        try:
+            for count, frame in enumerate(source, start=1):
+                inputs = horizons.inputs(frame) if horizons and detector.config.imu else {}
+                detection = detector.detect(frame.image, **inputs)
+                picture = detection_overlay(frame.image, detection.labels, detection.scene)
+                if writer is None:
+                    h, w = picture.shape[:2]
+                    writer = cv2.VideoWriter(str(temporary), cv2.VideoWriter_fourcc(*"mp4v"), source.fps or 10.0,
+                                             (w, h))
+                writer.write(cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+                if masks:
+                    write_image(out / video.stem / f"{frame.name}.png", _mask(detection.labels, palette))
+                run.written += 1
+                if progress:
+                    progress(count, len(source))
+            completed = True
+        finally:
+            if writer is not None:
+                writer.release()
+            if completed and run.written:
+                temporary.replace(target)
+            temporary.unlink(missing_ok=True)
+    if len(source) and run.written < len(source):
+        run.failed.append(f"{video}: read {run.written} of the {len(source)} frames its container announces "
+                          "(a truncated or damaged file?); the outputs hold the frames that were read")
+    if not run.written:
+        raise ImageError(f"{video}: no frame could be read")
     return run
 
 
 def is_video(source) -> bool:
     return Path(source).suffix.lower() in VIDEO_SUFFIXES and Path(source).is_file()
-
-

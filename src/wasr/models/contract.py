@@ -13,9 +13,13 @@ from __future__ import annotations
 
 import torch
 
+from ..errors import InputError
+
 
 def check_size(height: int, width: int, multiple: int, why: str) -> None:
-    """Raise a ValueError naming sizes that work when H or W is not a multiple of ``multiple``."""
+    """Raise an InputError naming sizes that work when H or W is not a multiple of ``multiple``."""
+    if height <= 0 or width <= 0:
+        raise InputError(f"input size {int(height)}x{int(width)} (H x W): height and width must be positive")
     if height % multiple == 0 and width % multiple == 0:
         return
     height, width = int(height), int(width)  # tensors while tracing
@@ -26,7 +30,7 @@ def check_size(height: int, width: int, multiple: int, why: str) -> None:
             return str(n)
         return f"{low} or {low + multiple}" if low else str(multiple)
 
-    raise ValueError(
+    raise InputError(
         f"input size {height}x{width} (H x W) does not work: height and width must be "
         f"multiples of {multiple} ({why}); use a height of {near(height)} and a width of "
         f"{near(width)} (the working size is 384x512): resize or pad the image first.")

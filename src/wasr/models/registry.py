@@ -54,6 +54,20 @@ def fitting_models(state: dict[str, torch.Tensor]) -> list[str]:
             if set(_layout(name)) == keys and not layout_problems(_layout(name), state)]
 
 
+def model_of(weights: os.PathLike | str) -> str:
+    """The registered model a checkpoint holds: the architecture its file records, else the one it fits."""
+    state, metadata = read_state_dict(weights)
+    said = metadata.get("architecture")
+    if said in _REGISTRY:
+        return said
+    fits = fitting_models(state)
+    if len(fits) == 1:
+        return fits[0]
+    found = f"it fits {', '.join(fits)}" if fits else "it fits none of the registered models"
+    raise CheckpointError(f"{weights}: the file records no architecture and {found}; give the model's name "
+                          "(--model)")
+
+
 def _fit_hint(path: os.PathLike | str, state: dict[str, torch.Tensor], metadata: dict[str, str]) -> str:
     fits = fitting_models(state)
     said = metadata.get("architecture")
@@ -105,4 +119,4 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
 
 
 __all__ = ["CheckpointError", "build_model", "fitting_models", "get_config", "list_models",
-           "load_weights", "register_model"]
+           "load_weights", "model_of", "register_model"]

@@ -23,6 +23,9 @@ class WaSR(nn.Module):
     Variants without IMU ignore ``imu_mask``.
     """
 
+    size_multiple = SIZE_MULTIPLE
+    size_reason = SIZE_REASON
+
     def __init__(self, config: ModelConfig, imagenet: bool = False):
         super().__init__()
         self.config = config

@@ -1,0 +1,163 @@
+"""Output folders: what a command wrote there, the settings it wrote them with, one writer at a time.
+
+A command that writes a folder (``wasr predict``, ``synth``, ``demo``, ``evaluate``) opens
+it as an :class:`OutputFolder`.  The folder then holds two hidden files: the manifest
+(``.wasr-outputs.json``: the command, its settings and every file it wrote) and a lock
+(``.wasr.lock``, held while the command runs, so that a second run into the same folder
+is refused instead of interleaving its files).  With the manifest:
+
+- a rerun with the same settings continues where the last one stopped (``resumable``);
+- a rerun with other settings is refused, naming what changed, unless ``overwrite``;
+- ``overwrite`` removes only the files the manifest lists; a folder that holds anything
+  else (a file no wasr command wrote, or another command's output) is refused, listing
+  those entries, and nothing is deleted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .errors import InputError
+from .files import remove_stale_temporaries, write_bytes_atomic
+
+MANIFEST = ".wasr-outputs.json"
+LOCK = ".wasr.lock"
+_LISTED = 8  # entries named in a refusal
+
+
+def _listing(names: list[str]) -> str:
+    more = f", ... ({len(names) - _LISTED} more)" if len(names) > _LISTED else ""
+    return ", ".join(names[:_LISTED]) + more
+
+
+def _changes(before: dict, after: dict) -> str:
+    keys = sorted(set(before) | set(after))
+    return "; ".join(f"{k}: {before.get(k)!r} -> {after.get(k)!r}" for k in keys if before.get(k) != after.get(k))
+
+
+class OutputFolder:
+    """``root`` opened for ``command`` with ``settings`` (JSON-able: everything that changes an output).
+
+    Use it as a context manager: entering locks and checks the folder (see the module
+    notes), leaving records every file now in it in the manifest, also when the command
+    fails or is interrupted.  :meth:`record` may be called in between, after each stage.
+    ``resumed`` tells whether an earlier run with the same settings is being continued.
+    """
+
+    def __init__(self, root, command: str, settings: dict | None = None, overwrite: bool = False,
+                 resumable: bool = False):
+        self.root, self.command, self.settings = Path(root), command, settings or {}
+        self.overwrite, self.resumable = overwrite, resumable
+        self.resumed = False
+        self._lock = None
+
+    # -- the folder's state ------------------------------------------------------------------
+    def _files(self) -> list[str]:
+        """Every file under the folder but its own manifest and lock and temporaries, relative and sorted."""
+        own = {self.root / MANIFEST, self.root / LOCK}
+        return sorted(p.relative_to(self.root).as_posix() for p in self.root.rglob("*")
+                      if p.is_file() and p not in own and ".tmp-" not in p.name)
+
+    def _manifest(self) -> dict | None:
+        path = self.root / MANIFEST
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        ok = isinstance(manifest, dict) and isinstance(manifest.get("files"), list)
+        return manifest if ok else None
+
+    def _write_manifest(self, files: list[str], complete: bool) -> None:
+        record = {"command": self.command, "settings": self.settings, "complete": complete, "files": files}
+        write_bytes_atomic(self.root / MANIFEST, json.dumps(record, indent=1).encode())
+
+    # -- entering and leaving ----------------------------------------------------------------
+    def _take_lock(self) -> None:
+        import fcntl
+
+        handle = open(self.root / LOCK, "a+")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "?"
+            handle.close()
+            raise InputError(f"{self.root}: another wasr command (pid {holder}) is writing into this folder; "
+                             "wait for it to finish, or choose another --out") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(str(os.getpid()))
+        handle.flush()
+        self._lock = handle
+
+    def _plan(self, previous: dict | None, files: list[str]) -> list[str]:
+        """The files to remove before writing; an :class:`InputError` when the folder cannot be written as asked."""
+        def refuse(reason: str):
+            raise InputError(f"{self.root}: {reason}")
+
+        if not files:
+            return []
+        if previous is None:
+            refuse(f"holds files that no wasr command wrote ({_listing(files)}); nothing was changed: "
+                   "choose an empty or new --out, or move them")
+        if previous.get("command") != self.command:
+            refuse(f"holds the output of 'wasr {previous.get('command')}', not of 'wasr {self.command}'; "
+                   "nothing was changed: choose another --out")
+        if self.resumable and previous.get("settings") == self.settings:
+            self.resumed = True
+            return []
+        if not self.overwrite:
+            if self.resumable:
+                refuse(f"holds 'wasr {self.command}' outputs made with other settings "
+                       f"({_changes(previous.get('settings') or {}, self.settings)}); give --overwrite to replace "
+                       "them (only the files wasr wrote there are removed), or choose another --out")
+            refuse(f"is not empty (an earlier 'wasr {self.command}'); give --overwrite to replace it "
+                   "(only the files wasr wrote there are removed), or choose another --out")
+        own = set(previous["files"])
+        foreign = [f for f in files if f not in own]
+        if foreign:
+            interrupted = "" if previous.get("complete") else (
+                " (the earlier run was interrupted before it could list all it wrote: if these are its files, "
+                "delete them by hand)")
+            refuse(f"holds files wasr did not write ({_listing(foreign)}){interrupted}; nothing was removed: "
+                   "move them, or choose another --out")
+        return files
+
+    def __enter__(self) -> OutputFolder:
+        if self.root.exists() and not self.root.is_dir():
+            raise InputError(f"{self.root}: is a file, not a folder; --out names the folder to write into")
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._take_lock()
+        try:
+            remove_stale_temporaries(self.root)
+            for name in self._plan(self._manifest(), self._files()):
+                (self.root / name).unlink(missing_ok=True)
+            self._prune()
+            self._write_manifest(self._files() if self.resumed else [], complete=False)
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def _prune(self) -> None:
+        """Remove folders left empty by the removal, deepest first (never the root)."""
+        for folder in sorted((p for p in self.root.rglob("*") if p.is_dir()), key=lambda p: -len(p.parts)):
+            if not any(folder.iterdir()):
+                folder.rmdir()
+
+    def record(self, complete: bool = False) -> None:
+        """List every file now in the folder in its manifest."""
+        self._write_manifest(self._files(), complete)
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the file releases the lock
+            self._lock = None
+
+    def __exit__(self, kind, error, traceback) -> None:
+        try:
+            self.record(complete=kind is None)
+        finally:
+            self._release()
