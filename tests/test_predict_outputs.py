@@ -244,3 +244,16 @@ def test_the_demo_overwrite_keeps_a_file_it_did_not_write(tmp_path):
     assert result.returncode == 2 and "data/important.csv" in result.stderr, result.stderr[-2000:]
     assert (out / "data" / "important.csv").read_text() == "keep me"
     assert (out / "data" / "mastr" / "images" / "0001.jpg").is_file()
+
+
+def test_an_unknown_backend_is_an_error_listing_the_choices(frames, tmp_path):
+    result = predict(frames, tmp_path / "out", "--backend", "tensorrt")
+    assert result.exit_code == 2 and "backend must be one of torch" in result.output and "'tensorrt'" in result.output
+
+
+def test_a_horizon_mask_of_the_wrong_size_names_its_file(frames, tmp_path):
+    for s in generate_scenes(5, 3, (96, 72)):
+        write_image(tmp_path / "imus" / f"{s.name}.png", np.zeros((10, 10), np.uint8))
+    result = predict(frames, tmp_path / "out", "--imu-dir", tmp_path / "imus", weights="imu")
+    assert result.exit_code == 1 and result.output.count("the horizon mask is 10x10 but its frame is 96x72") == 3
+    assert str(tmp_path / "imus" / "0001.png") in result.output

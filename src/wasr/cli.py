@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 from typer.core import TyperGroup
 
-from .errors import InputError
+from .errors import InputError, MissingPackage
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
 USER_ERRORS = (InputError, OSError)
@@ -437,7 +437,7 @@ def benchmark(
     try:
         problems = [reason for reason in map(missing, backends) if reason]
         if problems:
-            raise ImportError("; ".join(problems))
+            raise MissingPackage("; ".join(problems))
         macs, rates, results = run_benchmark(model, parse_size(size), backends, repeats,
                                              str(weights) if weights else None, fit_steps)
     except (ValueError, ImportError) as e:

@@ -10,3 +10,7 @@ from __future__ import annotations
 
 class InputError(ValueError):
     """Input that cannot be used as given; the message names the file or setting and what is wrong."""
+
+
+class MissingPackage(InputError, ImportError):
+    """An optional package a chosen feature needs is not installed; the message names the extra to install."""

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import torch
 
+from ..errors import InputError
+
 BACKENDS = ("torch", "torch-bf16", "onnxruntime", "openvino", "openvino-bf16")
 _NEEDS = {"onnxruntime": (("onnxruntime", "onnx"), "onnx"),  # backend: (modules, extra)
           "openvino": (("openvino",), "openvino"), "openvino-bf16": (("openvino",), "openvino")}
@@ -30,7 +32,7 @@ _NEEDS = {"onnxruntime": (("onnxruntime", "onnx"), "onnx"),  # backend: (modules
 def missing(backend: str) -> str | None:
     """Why ``backend`` cannot run here (a sentence naming the extra to install), or None."""
     if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)} or auto, got {backend!r}")
+        raise InputError(f"backend must be one of {', '.join(BACKENDS)} or auto, got {backend!r}")
     modules, extra = _NEEDS.get(backend, ((), None))
     absent = [m for m in modules if importlib.util.find_spec(m) is None]
     if absent:

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..errors import InputError
+from ..errors import InputError, MissingPackage
 from ..files import sha256
 from ..geometry import Calibration, horizon_mask
 from ..imageio import read_image
@@ -97,9 +97,9 @@ class Detector:
         if backend != "auto":
             reason = runtimes.missing(backend)
             if reason:
-                raise ImportError(reason)
+                raise MissingPackage(reason)
             if backend not in runtimes.available_backends(self.device):
-                raise ValueError(f"backend {backend!r} runs on the CPU only, not on {self.device}")
+                raise InputError(f"backend {backend!r} runs on the CPU only, not on {self.device}")
         self._runners, self._openvino_model = {}, None
         self.trials: list[BackendTrial] = []
         self.agreement = None

@@ -62,7 +62,13 @@ class HorizonSource:
     def inputs(self, frame: Frame) -> dict:
         """The horizon keyword arguments of :meth:`Detector.detect` for ``frame`` (named as its mask)."""
         if self.imu_dir is not None:
-            return {"imu_mask": read_mask(self.imu_dir / f"{frame.name}.png")}
+            path = self.imu_dir / f"{frame.name}.png"
+            mask = read_mask(path)
+            h, w = frame.image.shape[:2]
+            if mask.shape != (h, w):
+                raise InputError(f"{path}: the horizon mask is {mask.shape[1]}x{mask.shape[0]} but its frame is "
+                                 f"{w}x{h}; a mask must have its frame's size")
+            return {"imu_mask": mask}
         roll, pitch = self.angles(frame)
         return {"roll": roll, "pitch": pitch, "calibration": self.calibration}
 
