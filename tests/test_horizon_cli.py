@@ -44,7 +44,7 @@ def expected(roll, pitch, size=(128, 96)):
 def test_fixed_angles_write_mastr_style_masks_and_overlays(tmp_path, calibration, frames):
     result = run(frames, "-c", calibration, "--roll", 4, "--pitch", -1.5, "--overlay", tmp_path / "check")
     assert result.returncode == 0, result.stderr
-    masks = sorted((tmp_path / "seq" / "imus").iterdir())
+    masks = sorted((tmp_path / "seq" / "imus").glob("*.png"))
     assert [m.name for m in masks] == ["10.00.png", "10.50.png", "11.00.png"]
     for path in masks:
         mask = read_mask(path)
@@ -75,7 +75,7 @@ def test_video_frames_take_their_times_from_the_frame_rate(tmp_path, calibration
     result = run(video, "-c", calibration, "--imu-log", log, "--max-gap", 2, "--clock-offset", 100.0)
     assert result.returncode == 0, result.stderr
     out = tmp_path / "run_imus"
-    assert sorted(p.name for p in out.iterdir()) == ["00000.png", "00001.png", "00002.png", "00003.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["00000.png", "00001.png", "00002.png", "00003.png"]
     assert np.array_equal(read_mask(out / "00003.png"), expected(-7.5, 4.5))  # t = 1.5 s
 
 
@@ -111,7 +111,7 @@ def test_a_corrupt_frame_is_named_and_earlier_masks_are_kept(tmp_path, calibrati
     (frames / "10.75.jpg").write_bytes(b"garbage")
     result = run(frames, "-c", calibration, "--roll", 0, "--pitch", 0)
     assert result.returncode == 2 and "10.75.jpg: not a readable image" in result.stderr
-    assert sorted(p.name for p in (frames.parent / "imus").iterdir()) == ["10.00.png", "10.50.png"]
+    assert sorted(p.name for p in (frames.parent / "imus").glob("*.png")) == ["10.00.png", "10.50.png"]
 
 
 def test_library_call_reports_progress_and_angles(tmp_path, frames):
@@ -120,3 +120,17 @@ def test_library_call_reports_progress_and_angles(tmp_path, frames):
                                tmp_path / "out", progress=lambda done, total: seen.append((done, total)))
     assert seen == [(1, 3), (2, 3), (3, 3)]
     assert run_.frames == [("10.00", 1.0, 2.0), ("10.50", 1.0, 2.0), ("11.00", 1.0, 2.0)]
+
+
+def test_a_datasets_own_masks_are_never_replaced(tmp_path, calibration, frames):
+    imus = frames.parent / "imus"
+    write_image(imus / "10.00.png", np.ones((96, 128), np.uint8))  # shipped with the dataset
+    refused = run(frames, "-c", calibration, "--roll", 0, "--pitch", 0, "--overwrite")
+    assert refused.returncode == 2 and "no wasr command wrote" in refused.stderr and "10.00.png" in refused.stderr
+    assert read_mask(imus / "10.00.png").min() == 1 and len(list(imus.glob("*.png"))) == 1
+    out = tmp_path / "mine"
+    assert run(frames, "-c", calibration, "--roll", 0, "--pitch", 0, "--out", out).returncode == 0
+    again = run(frames, "-c", calibration, "--roll", 3, "--pitch", 0, "--out", out)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert run(frames, "-c", calibration, "--roll", 3, "--pitch", 0, "--out", out, "--overwrite").returncode == 0
+    assert np.array_equal(read_mask(out / "10.00.png"), expected(3, 0))

@@ -133,6 +133,7 @@ def horizon(
     mods_seq: Optional[int] = typer.Option(None, help="use the MODS toolkit's mounting offsets of seqNN"),
     out: Optional[Path] = typer.Option(None, help="output folder (default: an 'imus' folder beside SOURCE)"),
     overlay: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
+    overwrite: bool = typer.Option(False, help="replace the masks an earlier `wasr horizon` wrote there"),
 ) -> None:
     """Write 0/1 horizon masks (MaSTr1325 'imus' naming) from a calibration and IMU angles."""
     from rich.progress import Progress
@@ -165,7 +166,8 @@ def horizon(
         with Progress(transient=True) as bar:
             task = bar.add_task("horizon masks", total=len(frames) or None)
             run = write_horizon_masks(frames, camera, angles, target, offsets, overlay,
-                                      progress=lambda done, total: bar.update(task, completed=done))
+                                      progress=lambda done, total: bar.update(task, completed=done),
+                                      overwrite=overwrite)
     except (ValueError, FileNotFoundError) as e:
         _fail(e)
     rolls = [r for _, r, _ in run.frames]

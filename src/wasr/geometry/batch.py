@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..data.frames import Frame, FrameSource
 from ..imageio import write_image
+from ..outputs import OutputFolder
 from ..viz import horizon_overlay
 from .calibration import Calibration
 from .horizon import horizon_line, line_mask
@@ -52,27 +54,33 @@ class HorizonRun:
 
 def write_horizon_masks(source: FrameSource, calibration: Calibration, angles: AngleSource,
                         out_dir, offsets: Offsets = Offsets(), overlay_dir=None,
-                        progress: Callable[[int, int], None] | None = None) -> HorizonRun:
+                        progress: Callable[[int, int], None] | None = None, overwrite: bool = False) -> HorizonRun:
     """Write ``<out_dir>/<frame>.png`` (0/1, uint8, frame size; MaSTr1325's ``imus`` naming).
 
     ``calibration`` is scaled to each frame's size when it records its own size.  With
     ``overlay_dir`` the frames are also written there as JPEGs with the line drawn on them.
+    Both folders are :class:`~wasr.outputs.OutputFolder` s: masks that no ``wasr horizon``
+    wrote (a dataset's own ``imus``) are never replaced, and an earlier run's only with
+    ``overwrite``.
     """
     run = HorizonRun(Path(out_dir), overlay_dir=Path(overlay_dir) if overlay_dir else None)
     total = len(source)
-    for done, frame in enumerate(source, start=1):
-        h, w = frame.image.shape[:2]
-        camera = calibration.for_size((w, h))
-        roll, pitch = offsets.apply(*angles(frame))
-        try:
-            line = horizon_line(roll, pitch, camera.K, camera.dist)
-        except ValueError as e:
-            raise ValueError(f"frame {frame.name}: {e}") from None
-        mask = line_mask(line, (w, h))
-        write_image(run.out_dir / f"{frame.name}.png", mask)
-        if run.overlay_dir is not None:
-            write_image(run.overlay_dir / f"{frame.name}.jpg", horizon_overlay(frame.image, line, mask))
-        run.frames.append((frame.name, roll, pitch))
-        if progress:
-            progress(done, total)
+    with ExitStack() as folders:
+        for folder in filter(None, (run.out_dir, run.overlay_dir)):
+            folders.enter_context(OutputFolder(folder, "horizon", overwrite=overwrite))
+        for done, frame in enumerate(source, start=1):
+            h, w = frame.image.shape[:2]
+            camera = calibration.for_size((w, h))
+            roll, pitch = offsets.apply(*angles(frame))
+            try:
+                line = horizon_line(roll, pitch, camera.K, camera.dist)
+            except ValueError as e:
+                raise ImuError(f"frame {frame.name}: {e}") from None
+            mask = line_mask(line, (w, h))
+            write_image(run.out_dir / f"{frame.name}.png", mask)
+            if run.overlay_dir is not None:
+                write_image(run.overlay_dir / f"{frame.name}.jpg", horizon_overlay(frame.image, line, mask))
+            run.frames.append((frame.name, roll, pitch))
+            if progress:
+                progress(done, total)
     return run
