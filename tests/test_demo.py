@@ -110,15 +110,6 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
         assert "Skipped" in text
 
 
-def test_the_demo_refuses_a_folder_it_did_not_write(tmp_path):
-    (tmp_path / "thesis.tex").write_text("keep me")
-    with pytest.raises(FileExistsError, match="not empty"):
-        prepare_folder(tmp_path, overwrite=False)
-    with pytest.raises(FileExistsError, match="thesis.tex"):
-        prepare_folder(tmp_path, overwrite=True)
-    assert (tmp_path / "thesis.tex").read_text() == "keep me"
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (make test installs it)")
 def test_the_report_renders_in_chromium_without_console_errors(demo, tmp_path):

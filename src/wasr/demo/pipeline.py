@@ -178,11 +178,11 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
     ``out`` is an :class:`~wasr.outputs.OutputFolder`: ``overwrite`` replaces an earlier
     demo there, removing only the files that demo wrote.
     """
-    with OutputFolder(out, "demo", overwrite=overwrite) as folder:
-        return _run_demo(Path(out), settings, workers, say, folder)
+    with OutputFolder(out, "demo", overwrite=overwrite) as outputs:
+        return _run_demo(Path(out), settings, workers, say, outputs)
 
 
-def _run_demo(out: Path, settings: DemoSettings, workers: int, say, folder: OutputFolder) -> DemoResult:
+def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: OutputFolder) -> DemoResult:
     import torch
 
     from ..data.synthetic import generate_scenes, generate_sequence
@@ -199,7 +199,7 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, folder: Outp
 
     def stage(name: str):
         timings[name] = time.perf_counter() - started - sum(timings.values())
-        folder.record()
+        outputs.record()
 
     mastr, mods = out / "data" / "mastr", out / "data" / "mods"
     say(f"[1/6] generating {settings.train_frames} training frames ({settings.train_size[0]}x{settings.train_size[1]}, "
