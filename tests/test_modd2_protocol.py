@@ -106,7 +106,7 @@ def test_edge_error_and_summary():
     s = summarise([near, off])
     assert s["water_edge"]["error_px"] == pytest.approx((near.rmse + off.rmse) / 2 * 958)
     assert s["water_edge"]["std_px"] == pytest.approx(np.std([near.rmse, off.rmse], ddof=1) * 958)
-    assert s["obstacles"]["overall"]["f1"] == 1.0  # nothing to find, nothing found
+    assert s["obstacles"]["overall"]["f1"] is None  # nothing to find, nothing found: undefined, not perfect
 
 
 @settings(max_examples=30, deadline=None)

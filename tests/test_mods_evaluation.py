@@ -43,7 +43,10 @@ def test_numbers_equal_the_mods_toolkit(case):
     o, d = summary["obstacles"]["overall"], summary["obstacles"]["danger_zone"]
     assert (o["tp"], o["fp"], o["fn"], round(100 * o["f1"], 1)) == (14, 19, 12, 47.5)
     assert (d["tp"], d["fp"], d["fn"], round(100 * d["f1"], 1)) == (5, 18, 5, 30.3)
-    assert [round(f.edge_error, 6) for f in frames] == TOOLKIT_EDGE_ERRORS
+    # the toolkit records 0 for a frame without an annotated edge; here it is None (nothing to score)
+    assert [0.0 if f.edge_error is None else round(f.edge_error, 6) for f in frames] == TOOLKIT_EDGE_ERRORS
+    assert [f.edge_error is None for f in frames] == [f.edge_hits + f.edge_misses == 0 for f in frames]
+    assert sum(f.edge_error is None for f in frames) == 12
 
 
 def test_parallel_workers_and_label_pngs_give_the_same_numbers(case, tmp_path):

@@ -59,17 +59,18 @@ def line_chart(series: dict[str, list[tuple[float, float]]], title: str, x_label
     return _svg(width, height, body)
 
 
-def bar_chart(groups: dict[str, dict[str, float]], title: str, y_label: str, width: int = 520,
+def bar_chart(groups: dict[str, dict[str, float | None]], title: str, y_label: str, width: int = 520,
               height: int = 260) -> str:
-    """Grouped bars: ``{group: {series: value}}`` (e.g. per sequence, per model)."""
+    """Grouped bars: ``{group: {series: value}}`` (e.g. per sequence, per model); a value of None
+    (nothing to score) gets no bar but an "n/a" label in its place."""
     left, right, top, bottom = 56, 12, 28, 56
     body = [f'<text x="{width / 2}" y="16" text-anchor="middle" font-weight="bold">{escape(title)}</text>']
     names = list(dict.fromkeys(s for values in groups.values() for s in values))
-    values = [v for vs in groups.values() for v in vs.values()]
-    if not values:
+    values = [v for vs in groups.values() for v in vs.values() if v is not None]
+    if not values and not names:
         body.append(f'<text x="{width / 2}" y="{height / 2}" text-anchor="middle">no data</text>')
         return _svg(width, height, body)
-    ticks = _ticks(min(0.0, min(values)), max(values))
+    ticks = _ticks(min([0.0, *values]), max([0.0, *values]))
     low, high = ticks[0], ticks[-1]
     sy = lambda y: height - bottom - (y - low) / (high - low) * (height - top - bottom)  # noqa: E731
     for t in ticks:
@@ -82,6 +83,11 @@ def bar_chart(groups: dict[str, dict[str, float]], title: str, y_label: str, wid
             if name not in vs:
                 continue
             x = left + g * slot + slot * 0.1 + k * bar
+            if vs[name] is None:
+                body.append(f'<text x="{x + bar / 2:.1f}" y="{sy(low) - 4:.1f}" text-anchor="middle" '
+                            f'fill="{COLOURS[k % len(COLOURS)]}"><title>{escape(name)}: nothing to score</title>'
+                            'n/a</text>')
+                continue
             y = sy(max(vs[name], low))
             body.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="{bar:.1f}" height="{sy(low) - y:.1f}" '
                         f'fill="{COLOURS[k % len(COLOURS)]}"><title>{escape(name)}: {vs[name]:.3g}</title></rect>')

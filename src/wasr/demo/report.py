@@ -24,12 +24,17 @@ COLUMNS = (("model", "model", "{}"), ("imu", "IMU", "{}"), ("separation", "sep. 
            ("f1_danger", "F1 danger zone", "{:.1%}"))
 
 
+def _cell(fmt: str, value) -> str:
+    """``value`` in ``fmt``; a score that is undefined (None: nothing to score) reads "n/a"."""
+    return "n/a" if value is None else fmt.format(value)
+
+
 def summary_table(rows: list[dict]) -> str:
     """The metrics as fixed-width text (printed at the end of ``wasr demo``)."""
-    widths = [max(len(title), *(len(fmt.format(r[key])) for r in rows)) + 2 for key, title, fmt in COLUMNS]
+    widths = [max(len(title), *(len(_cell(fmt, r[key])) for r in rows)) + 2 for key, title, fmt in COLUMNS]
     lines = ["".join(title.rjust(w) if i else title.ljust(w) for i, ((_, title, _), w) in enumerate(zip(COLUMNS, widths)))]
     for r in rows:
-        lines.append("".join(fmt.format(r[key]).rjust(w) if i else fmt.format(r[key]).ljust(w)
+        lines.append("".join(_cell(fmt, r[key]).rjust(w) if i else _cell(fmt, r[key]).ljust(w)
                              for i, ((key, _, fmt), w) in enumerate(zip(COLUMNS, widths))))
     return "\n".join(lines)
 
@@ -54,7 +59,7 @@ def render(record: dict, out: Path) -> str:
     """The report's HTML for a demo record (``demo.json``) whose images lie under ``out``."""
     s, rows = record["settings"], record["rows"]
     metrics = _table([title for _, title, _ in COLUMNS],
-                     [[fmt.format(r[key]) for key, _, fmt in COLUMNS] for r in rows])
+                     [[_cell(fmt, r[key]) for key, _, fmt in COLUMNS] for r in rows])
     curves = record["curves"]
     loss = line_chart({v: c.get("train/loss", []) for v, c in curves.items()}, "training loss", "step", "loss")
     iou = line_chart({f"{v} {cls}": c.get(f"val/iou_{cls}", []) for v, c in curves.items()
@@ -63,8 +68,8 @@ def render(record: dict, out: Path) -> str:
     names = list(next(iter(sequences.values())))
     per_seq = _table(["sequence"] + [f"{m} {what}" for m in sequences for what in ("F1", "edge px")],
                      [[name] + [text for m in sequences for text in (
-                         f"{sequences[m][name]['obstacles']['overall']['f1']:.1%}",
-                         f"{sequences[m][name]['water_edge']['error_px']:.1f}")] for name in names])
+                         _cell("{:.1%}", sequences[m][name]["obstacles"]["overall"]["f1"]),
+                         _cell("{:.1f}", sequences[m][name]["water_edge"]["error_px"]))] for name in names])
     short = {name: name.split("-")[0] for name in names}  # MODS folders: <name>-<first>-<last>
     if len(set(short.values())) < len(names):
         short = {name: name for name in names}
@@ -73,7 +78,8 @@ def render(record: dict, out: Path) -> str:
     edge_bars = bar_chart({short[name]: {m: sequences[m][name]["water_edge"]["error_px"] for m in sequences}
                            for name in names}, "water-edge error per sequence", "px")
     gallery = _figures(record["gallery"], out, lambda i: escape(
-        f"{i['sequence']} / {i['frame']}: TP {i['tp']}, FP {i['fp']}, FN {i['fn']}, edge {i['edge_px']:.1f} px"))
+        f"{i['sequence']} / {i['frame']}: TP {i['tp']}, FP {i['fp']}, FN {i['fn']}, "
+        f"edge {_cell('{:.1f} px', i['edge_px'])}"))
     samples = record["samples"]
     if "skipped" in samples:
         real = f'<p class="note">Skipped: {escape(samples["skipped"])}.</p>'
@@ -98,7 +104,8 @@ def render(record: dict, out: Path) -> str:
 {metrics}
 <p class="note">Edge error: mean distance of the predicted water edge from the annotated one; robustness: share of
 edge points within 20 px; TP/FP/FN and F1 over all obstacles and inside the danger zone (15 m), as the MODS toolkit
-counts them. The untrained row is the same model before training: the floor.</p>
+counts them; n/a where there is nothing to score (no obstacle annotated or detected, no annotated water edge).
+The untrained row is the same model before training: the floor.</p>
 <h2>Training</h2>
 <div class="charts">{loss}{iou}</div>
 <h2>Per sequence</h2>

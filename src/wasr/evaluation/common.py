@@ -1,4 +1,5 @@
-"""What every protocol's dataset runner shares: its error type and the missing-file rule."""
+"""What every protocol's dataset runner shares: its error type, the missing-file rule, and
+scores that are undefined (``None``) when there is nothing to score."""
 
 from __future__ import annotations
 
@@ -9,6 +10,17 @@ from ..errors import InputError
 
 class EvaluationError(InputError):
     """Inputs an evaluation cannot score, with what is wrong."""
+
+
+def ratio(numerator, denominator) -> float | None:
+    """``numerator / denominator``, or None when the denominator is 0: nothing to measure is no score
+    (``null`` in summary.json, empty in the CSVs, "n/a" in the tables), never a perfect one."""
+    return numerator / denominator if denominator else None
+
+
+def f1_score(tp: int, fp: int, fn: int) -> float | None:
+    """F1 = 2TP / (2TP + FP + FN); None when TP + FP + FN = 0 (no obstacle annotated, none detected)."""
+    return ratio(2 * tp, 2 * tp + fp + fn)
 
 
 def check_missing(absent: list[Path], found: int, missing: str, predictions: Path) -> None:

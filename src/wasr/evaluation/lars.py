@@ -106,25 +106,28 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
 
 
 def summarise(frames: list[LarsFrame]) -> dict:
-    """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages)."""
+    """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages).
+
+    A figure with nothing to measure is None: a class IoU with an empty union (mIoU is the
+    mean of the others), precision, recall and F1 without obstacles annotated or predicted,
+    water-edge accuracy without a water edge, and Q when mIoU or F1 is None."""
+    from .common import f1_score, ratio
+
     intersection = sum(f.intersection for f in frames)
     union = sum(f.union for f in frames)
-    iou = {name: float(intersection[c] / union[c]) if union[c] else 1.0
-           for c, name in enumerate(("obstacle", "water", "sky"))}
-    miou = float(np.mean(list(iou.values())))
+    iou = {name: ratio(float(intersection[c]), float(union[c])) for c, name in enumerate(("obstacle", "water", "sky"))}
+    defined = [v for v in iou.values() if v is not None]
+    miou = float(np.mean(defined)) if defined else None
     tp, fn, fp = (sum(getattr(f, k) for f in frames) for k in ("tp", "fn", "fp"))
-    precision = tp / (tp + fp) if tp + fp else 0.0
-    recall = tp / (tp + fn) if tp + fn else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    we_area = sum(f.we_area for f in frames)
-    water = sum(f.water_area for f in frames)
+    f1 = f1_score(tp, fp, fn)
     return {
         "protocol": "lars",
         "frames": len(frames),
-        "segmentation": {"miou": miou, "iou": iou, "q": miou * f1},
-        "water_edge": {"accuracy": sum(f.we_correct for f in frames) / we_area if we_area else 1.0},
-        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": precision, "recall": recall},
-                      "fp_water_share": sum(f.fp_area for f in frames) / water if water else 0.0},
+        "segmentation": {"miou": miou, "iou": iou, "q": None if miou is None or f1 is None else miou * f1},
+        "water_edge": {"accuracy": ratio(sum(f.we_correct for f in frames), sum(f.we_area for f in frames))},
+        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": ratio(tp, tp + fp),
+                                  "recall": ratio(tp, tp + fn)},
+                      "fp_water_share": ratio(sum(f.fp_area for f in frames), sum(f.water_area for f in frames))},
     }
 
 

@@ -261,14 +261,16 @@ def _match(detections, gts, large, segmentation, gt_mask):
 
 
 def summarise(frames: list[Modd2Frame], height: int = FULL_SIZE[1]) -> dict:
-    """mu_edg (std) in pixels, TP, FP, FN and F, as the MODD2 script prints them (F as a fraction)."""
+    """mu_edg (std) in pixels, TP, FP, FN and F, as the MODD2 script prints them (F as a fraction);
+    F is None with TP + FP + FN = 0, the std None for fewer than two frames."""
+    from .common import f1_score
+
     rmse = np.array([f.rmse for f in frames])
     tp, fp, fn = (sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn"))
     return {"protocol": "modd2", "frames": len(frames),
-            "water_edge": {"error_px": float(rmse.mean() * height) if len(rmse) else 0.0,
-                           "std_px": float(rmse.std(ddof=1) * height) if len(rmse) > 1 else 0.0},
-            "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn,
-                                      "f1": 2 * tp / (2 * tp + fp + fn) if (2 * tp + fp + fn) else 1.0}}}
+            "water_edge": {"error_px": float(rmse.mean() * height) if len(rmse) else None,
+                           "std_px": float(rmse.std(ddof=1) * height) if len(rmse) > 1 else None},
+            "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1_score(tp, fp, fn)}}}
 
 
 #: The 28 MODD2 sequences in the toolkit's order (get_seq_details.m): seqNN is the 1-based index.

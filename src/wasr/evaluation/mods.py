@@ -24,6 +24,7 @@ import numpy as np
 
 from ..geometry import danger_zone_mask
 from ..masks import column_starts, components, morph, morph_starts, polygon_mask
+from .common import f1_score, ratio
 
 MIN_OVERLAP = 0.5
 AREA_THRESHOLD = 25
@@ -37,7 +38,7 @@ class FrameResult:
 
     sequence: str
     name: str
-    edge_error: float  # mean distance (px) over the scored edge columns; 0 without an edge
+    edge_error: float | None  # mean distance (px) over the scored edge columns; None: no edge to score
     edge_hits: int
     edge_misses: int
     overshoot_px: int
@@ -129,7 +130,7 @@ def _first_rows(mask, rows, cols, h):
 class WaterEdge:
     """The water-edge stage of one frame: its scores and what the FP stage needs."""
 
-    error: float  # mean distance (px) over the scored edge columns; 0 without an edge
+    error: float | None  # mean distance (px) over the scored edge columns; None: no edge to score
     hits: int
     misses: int
     overshoot_px: int
@@ -223,7 +224,7 @@ def evaluate_water_edge(gt: dict, obstacle: np.ndarray, labels: np.ndarray, firs
                 misses += int(miss.sum())
                 hits += int((~miss).sum())
     errors = np.concatenate(errors) if errors else np.zeros(0)
-    return WaterEdge(float(np.mean(errors)) if errors.size else 0.0, hits, misses, overshoot_px,
+    return WaterEdge(float(np.mean(errors)) if errors.size else None, hits, misses, overshoot_px,
                      int((undershoot[2] - undershoot[1]).sum()), undershoot, land_orig, ignore_top)
 
 
@@ -374,27 +375,29 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
 
 def summarise(frames: list[FrameResult]) -> dict:
     """The toolkit's totals: edge error (ceil of the mean per-frame error), robustness,
-    over/undershoot shares, TP/FP/FN and F1 overall and inside the danger zone."""
-    def f1(tp, fp, fn):
-        return 2 * tp / (2 * tp + fp + fn) if (2 * tp + fp + fn) else 1.0
+    over/undershoot shares, TP/FP/FN and F1 overall and inside the danger zone.
 
+    The toolkit averages the edge error over every frame, a frame without an annotated edge
+    counting 0; with no edge in any of ``frames`` the error is None, as are robustness and
+    the shares without anything to divide, and F1 with TP + FP + FN = 0."""
     over = sum(f.overshoot_px for f in frames)
     under = sum(f.undershoot_px for f in frames)
     hits = sum(f.edge_hits for f in frames)
     misses = sum(f.edge_misses for f in frames)
     totals = {k: sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn", "tp_danger", "fp_danger", "fn_danger")}
-    mean_error = float(np.mean([f.edge_error for f in frames])) if frames else 0.0
+    errors = [f.edge_error for f in frames]
+    mean_error = (float(np.mean([0.0 if e is None else e for e in errors]))
+                  if any(e is not None for e in errors) else None)
     return {
         "protocol": "mods",
         "frames": len(frames),
-        "water_edge": {"error_px": float(np.ceil(mean_error)), "mean_error_px": mean_error,
-                       "robustness": hits / (hits + misses) if hits + misses else 1.0,
-                       "overshoot": over / (over + under) if over + under else 0.0,
-                       "undershoot": under / (over + under) if over + under else 0.0},
+        "water_edge": {"error_px": None if mean_error is None else float(np.ceil(mean_error)),
+                       "mean_error_px": mean_error, "robustness": ratio(hits, hits + misses),
+                       "overshoot": ratio(over, over + under), "undershoot": ratio(under, over + under)},
         "obstacles": {
             "overall": {"tp": totals["tp"], "fp": totals["fp"], "fn": totals["fn"],
-                        "f1": f1(totals["tp"], totals["fp"], totals["fn"])},
+                        "f1": f1_score(totals["tp"], totals["fp"], totals["fn"])},
             "danger_zone": {"tp": totals["tp_danger"], "fp": totals["fp_danger"], "fn": totals["fn_danger"],
-                            "f1": f1(totals["tp_danger"], totals["fp_danger"], totals["fn_danger"])},
+                            "f1": f1_score(totals["tp_danger"], totals["fp_danger"], totals["fn_danger"])},
         },
     }

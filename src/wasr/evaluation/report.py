@@ -46,30 +46,45 @@ def _flatten(figures: dict, prefix: str = "") -> dict:
     return flat
 
 
+def percent(value: float | None, digits: int = 1, sign: str = "%") -> str:
+    """A fraction as a percentage, "n/a" when it is undefined (None: nothing to score)."""
+    return "n/a" if value is None else f"{100 * value:.{digits}f}{sign}"
+
+
+def number(value: float | None, digits: int = 0) -> str:
+    """A figure with ``digits`` decimals, "n/a" when it is undefined."""
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
 def table(summary: dict) -> str:
-    """The summary as a table: MODS in the layout of the WaSR paper's Table I, LaRS with its scores."""
+    """The summary as a table: MODS in the layout of the WaSR paper's Table I, LaRS with its scores;
+    undefined figures (nothing to score) read "n/a"."""
     if summary["protocol"] == "lars":
         seg, o = summary["segmentation"], summary["obstacles"]["overall"]
-        ious = "/".join(f"{100 * seg['iou'][c]:.1f}" for c in ("obstacle", "water", "sky"))
+        ious = "/".join(percent(seg["iou"][c], sign="") for c in ("obstacle", "water", "sky"))
         return "\n".join([
             f"{'protocol':<10}{'frames':>8}{'mIoU':>8}{'IoU o/w/s':>18}{'WE acc':>9}{'TP':>6}{'FP':>6}{'FN':>6}"
             f"{'F1':>8}{'Q':>7}",
-            f"{'lars':<10}{summary['frames']:>8}{100 * seg['miou']:>8.1f}{ious:>18}"
-            f"{100 * summary['water_edge']['accuracy']:>9.1f}{o['tp']:>6}{o['fp']:>6}{o['fn']:>6}"
-            f"{100 * o['f1']:>8.1f}{100 * seg['q']:>7.1f}"])
+            f"{'lars':<10}{summary['frames']:>8}{percent(seg['miou'], sign=''):>8}{ious:>18}"
+            f"{percent(summary['water_edge']['accuracy'], sign=''):>9}{o['tp']:>6}{o['fp']:>6}{o['fn']:>6}"
+            f"{percent(o['f1'], sign=''):>8}{percent(seg['q'], sign=''):>7}"])
     if summary["protocol"] == "modd2":  # the paper's Table I: mu_edg (std), TP, FP, FN, F
         edge, o = summary["water_edge"], summary["obstacles"]["overall"]
-        mu = f"{edge['error_px']:.1f} ({edge['std_px']:.1f})"
+        mu = f"{number(edge['error_px'], 1)} ({number(edge['std_px'], 1)})"
         return "\n".join([f"{'protocol':<10}{'frames':>8}{'mu_edg px (std)':>18}{'TP':>7}{'FP':>7}{'FN':>7}{'F':>7}",
                           f"{'modd2':<10}{summary['frames']:>8}{mu:>18}{o['tp']:>7}{o['fp']:>7}{o['fn']:>7}"
-                          f"{100 * o['f1']:>7.1f}"])
+                          f"{percent(o['f1'], sign=''):>7}"])
     edge = summary["water_edge"]
     o = summary["obstacles"]["overall"]
     lines = [f"{'protocol':<10}{'frames':>8}  {'water edge':<40}{'TP':>7}{'FP':>7}{'FN':>7}{'F1':>8}"]
-    edge_text = f"{edge['error_px']:.0f} px (robust {edge['robustness']:.1%}, +{edge['overshoot']:.1%}/-{edge['undershoot']:.1%})"
+    if edge["error_px"] is None:
+        edge_text = "n/a (no annotated water edge)"
+    else:
+        edge_text = (f"{edge['error_px']:.0f} px (robust {percent(edge['robustness'])}, "
+                     f"+{percent(edge['overshoot'])}/-{percent(edge['undershoot'])})")
     lines.append(f"{summary['protocol']:<10}{summary['frames']:>8}  {edge_text:<40}{o['tp']:>7}{o['fp']:>7}{o['fn']:>7}"
-                 f"{o['f1']:>8.1%}")
+                 f"{percent(o['f1']):>8}")
     if "danger_zone" in summary["obstacles"]:
         d = summary["obstacles"]["danger_zone"]
-        lines.append(f"{'  danger zone':<58}{d['tp']:>7}{d['fp']:>7}{d['fn']:>7}{d['f1']:>8.1%}")
+        lines.append(f"{'  danger zone':<58}{d['tp']:>7}{d['fp']:>7}{d['fn']:>7}{percent(d['f1']):>8}")
     return "\n".join(lines)
