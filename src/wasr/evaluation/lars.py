@@ -138,7 +138,7 @@ def _score(task) -> LarsFrame:
     root, prediction, segments, name, palette = task
     semantic = read_mask(root / "semantic_masks" / f"{name}.png")
     panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
-    return evaluate_frame(read_prediction(prediction, palette, unknown=IGNORE), semantic, panoptic, segments, name)
+    return evaluate_frame(read_prediction(prediction, palette, outside="wrong"), semantic, panoptic, segments, name)
 
 
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
