@@ -269,7 +269,9 @@ def evaluate(
     out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go"),
     palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
     offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
-    mapping: Optional[Path] = typer.Option(None, help="sequence mapping file (default: DATASET/sequence_mapping.txt)"),
+    mapping: Optional[Path] = typer.Option(None, help="sequence mapping file, '<folder> seqNN' lines (default: "
+                                           "DATASET/sequence_mapping.txt if there is one, else the MODS toolkit's "
+                                           "table of its 94 sequences)"),
     calibration: Optional[Path] = typer.Option(None, help="calibration folder (default: DATASET/calibration)"),
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
     corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
@@ -285,11 +287,18 @@ def evaluate(
     from .evaluation.lars import evaluate_lars
     from .evaluation.modd2 import evaluate_modd2
     from .evaluation.mods_dataset import evaluate_mods, frame_rows
+    from .evaluation.predictions import PALETTES
     from .evaluation.report import table, write_report
     from .imageio import ImageError
 
     if protocol not in ("mods", "modd2", "lars"):
         _fail(ValueError(f"--protocol {protocol!r}: choose mods, modd2 or lars"))
+    if palette not in ("auto", *PALETTES):
+        _fail(ValueError(f"--palette {palette!r}: choose auto, {', '.join(PALETTES)}"))
+    existing = next(p for p in (out, *out.parents) if p.exists() or p == p.parent)
+    if not existing.is_dir():  # found before the evaluation, not after it
+        _fail(ValueError(f"--out {out}: {existing} is a file; give a folder for summary.json, frames.csv and "
+                         "sequences.csv"))
     fix = "corrected" if corrected else "toolkit"
     missing = "skip" if skip_missing else "error"
     try:

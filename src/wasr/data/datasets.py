@@ -8,14 +8,13 @@ uses them directly: ``image`` RGB uint8 (H, W, 3), ``labels`` uint8 (H, W) with
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
-from ..mods_format import read_mods_json, sequence_folder
+from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from ..errors import InputError
 
 IGNORE_INDEX = 255
@@ -172,7 +171,7 @@ class MODS:
             raise DatasetError(f"{self.root}: not a MODS folder (no mods.json)")
         self.sequences = read_mods_json(path, DatasetError)
         coverage_path = self.root / "dextr_coverage.json"
-        self.coverage = json.loads(coverage_path.read_text())["sequences"] if coverage_path.is_file() else None
+        self.coverage = read_coverage(coverage_path, self.sequences, DatasetError) if coverage_path.is_file() else None
         self.calibration_dir = Path(calibration_dir) if calibration_dir else self.root / "calibration"
         self.index = []
         self.calibrations = {}
@@ -209,7 +208,7 @@ class MODS:
             "roll": frame["roll"], "pitch": frame["pitch"],
             "exhaustive": bool(frame.get("exhaustive", 1)) and bool(seq.get("exhaustive", 1)),
             "obstacles": frame["obstacles"],
-            "coverage": self.coverage[s]["frames"][i]["obstacles"] if self.coverage else None,
+            "coverage": self.coverage[s][i] if self.coverage else None,
             "water_edges": [np.stack([np.asarray(e["x_axis"], float), np.asarray(e["y_axis"], float)], 1) - 1
                             for e in frame["water_edges"] if len(e["x_axis"])],
             "calibration": self.calibrations[folder],

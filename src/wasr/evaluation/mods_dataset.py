@@ -11,34 +11,56 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import mods_offsets
+from ..geometry.imu import read_sequence_mapping, toolkit_sequence_mapping
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
-from ..mods_format import read_mods_json, sequence_folder
+from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from .common import EvaluationError, check_missing, group_by, run_frames
 from .mods import FrameResult, evaluate_frame, summarise
 from .predictions import read_prediction, resize_nearest, set_palette
 
 
-def read_sequence_mapping(path) -> dict[str, int]:
-    """``<folder> seqNN`` lines -> {folder: NN} (the MODS toolkit's gt_data/sequence_mapping.txt)."""
-    mapping = {}
-    for line in Path(path).read_text().splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[1].startswith("seq"):
-            mapping[parts[0]] = int(parts[1][3:])
-    return mapping
+OFFSETS = ("toolkit", "file", "none")
 
 
-def _offsets_for(folder: str, offsets: str, root: Path, mapping: dict | None):
+def _sequence_mapping(root: Path, mapping) -> tuple[dict[str, int], str]:
+    """(folder -> seqNN, where it comes from): ``mapping`` when given, else the dataset's
+    ``sequence_mapping.txt`` when it has one (synthetic sets do), else the toolkit's table."""
+    if mapping is not None:
+        return read_sequence_mapping(mapping), str(mapping)
+    if (root / "sequence_mapping.txt").is_file():
+        return read_sequence_mapping(root / "sequence_mapping.txt"), str(root / "sequence_mapping.txt")
+    return toolkit_sequence_mapping(), "the MODS toolkit's sequence mapping (its 94 sequences)"
+
+
+def _offset_table(root: Path) -> dict:
+    """{folder: {"roll", "pitch"}} from ``imu_offsets.json`` (degrees), checked."""
+    path = root / "imu_offsets.json"
+    if not path.is_file():
+        raise EvaluationError(f"{path}: not found; offsets='file' reads the mounting offsets of each sequence from "
+                              "it (synthetic sets have one); use offsets='toolkit' or 'none'")
+    try:
+        table = json.loads(path.read_text())["sequences"]
+        return {folder: (float(v["roll"]), float(v["pitch"])) for folder, v in table.items()}
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
+        raise EvaluationError(f"{path}: expected {{\"sequences\": {{folder: {{\"roll\": deg, \"pitch\": deg}}}}}} "
+                              f"({type(e).__name__}: {e})") from None
+
+
+def _offsets_for(folder: str, offsets: str, root: Path, table: dict, source: str):
+    """The (roll, pitch) mounting offsets in degrees of a sequence folder."""
     if offsets == "none":
         return 0.0, 0.0
     if offsets == "file":
-        table = json.loads((root / "imu_offsets.json").read_text())["sequences"]
-        return table[folder]["roll"], table[folder]["pitch"]
-    if folder not in mapping:
-        raise EvaluationError(f"sequence {folder} is not in the sequence mapping; the toolkit's mounting offsets "
-                              "are chosen by its seqNN (give the mapping file, or offsets='none'/'file')")
-    o = mods_offsets(mapping[folder])
+        if folder not in table:
+            raise EvaluationError(f"{root / 'imu_offsets.json'}: no offsets for sequence {folder}")
+        return table[folder]
+    if folder not in table:
+        raise EvaluationError(f"sequence {folder} is not in {source}, whose seqNN picks the toolkit's mounting "
+                              f"offsets; give a mapping file with a line '{folder} seqNN' (--mapping FILE), or "
+                              "take the offsets from DATASET/imu_offsets.json (--offsets file) or none "
+                              "(--offsets none)")
+    o = mods_offsets(table[folder])
     return o.roll, o.pitch
 
 
@@ -70,8 +92,19 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
                   workers: int = 1, horizon_test: str = "toolkit", overshoot: str = "toolkit",
                   edge_reference: str = "toolkit",
                   progress: Callable[[int, int], None] | None = None) -> tuple[dict, list[FrameResult]]:
-    """Score ``predictions/<sequence>/<frame>.png`` against a MODS folder; (summary, frames)."""
+    """Score ``predictions/<sequence>/<frame>.png`` against a MODS folder; (summary, frames).
+
+    ``offsets``: the IMU mounting offsets subtracted from mods.json's angles: ``"toolkit"``
+    (the toolkit's, by the seqNN of each sequence folder in ``mapping``, else in the
+    dataset's ``sequence_mapping.txt``, else in the toolkit's own table of the 94 MODS
+    sequences), ``"file"`` (``imu_offsets.json``) or ``"none"``.  ``sequences``: score only
+    these sequence folders."""
     root, predictions = Path(dataset), Path(predictions)
+    if offsets not in OFFSETS:
+        raise EvaluationError(f"offsets {offsets!r}: choose {', '.join(OFFSETS)}")
+    if mapping is not None and offsets != "toolkit":
+        raise EvaluationError(f"a sequence mapping picks the toolkit's offsets; offsets={offsets!r} uses none "
+                              "(give one or the other)")
     path = root / "mods.json"
     if not path.is_file():
         raise EvaluationError(f"{root}: not a MODS folder (no mods.json)")
@@ -79,21 +112,25 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
     if not sequences_gt:
         raise EvaluationError(f"{path}: lists no sequences")
     coverage_path = root / "dextr_coverage.json"
-    coverage_all = json.loads(coverage_path.read_text())["sequences"] if coverage_path.is_file() else None
-    mapping_path = Path(mapping) if mapping else root / "sequence_mapping.txt"
-    table = read_sequence_mapping(mapping_path) if offsets == "toolkit" and mapping_path.is_file() else {}
-    if offsets == "toolkit" and not table:
-        raise EvaluationError(f"{mapping_path}: sequence mapping not found; the toolkit's mounting offsets need it "
-                              "(or use offsets='none' or 'file')")
+    coverage_all = read_coverage(coverage_path, sequences_gt, EvaluationError) if coverage_path.is_file() else None
+    table, source = {}, ""
+    if offsets == "toolkit":
+        table, source = _sequence_mapping(root, mapping)
+    elif offsets == "file":
+        table = _offset_table(root)
     calibrations = Path(calibration_dir) if calibration_dir else root / "calibration"
     tasks, absent = [], []
     options = {"horizon_test": horizon_test, "overshoot": overshoot, "edge_reference": edge_reference}
-    for s, seq in enumerate(sequences_gt):
-        folder = sequence_folder(seq)
+    folders = [sequence_folder(seq, path, EvaluationError) for seq in sequences_gt]
+    unknown = sorted(set(sequences or ()) - set(folders))
+    if unknown:
+        raise EvaluationError(f"{path}: no sequence {', '.join(unknown)}; it has {', '.join(folders[:5])}"
+                              f"{', ...' if len(folders) > 5 else ''}")
+    for s, (seq, folder) in enumerate(zip(sequences_gt, folders)):
         if sequences and folder not in sequences:
             continue
         calibration = load_calibration(calibrations / f"calibration-{folder.split('-')[0]}.yaml")
-        roll_offset, pitch_offset = _offsets_for(folder, offsets, root, table)
+        roll_offset, pitch_offset = _offsets_for(folder, offsets, root, table, source)
         ignore = root / "sequences" / folder / "ignore_mask.png"
         for i, frame in enumerate(seq["frames"]):
             stem = Path(frame["image_file_name"]).stem
@@ -101,7 +138,7 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
             if not prediction.is_file():
                 absent.append(prediction)
                 continue
-            coverage = coverage_all[s]["frames"][i]["obstacles"] if coverage_all else None
+            coverage = coverage_all[s][i] if coverage_all else None
             exhaustive = seq.get("exhaustive", 1) == 1 and frame.get("exhaustive", 1) == 1
             tasks.append((prediction, frame, coverage, root / "sequences" / folder / "imus" / f"{stem}.png",
                           frame["roll"] - roll_offset, frame["pitch"] - pitch_offset, calibration.K, calibration.dist,

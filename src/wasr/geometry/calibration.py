@@ -51,29 +51,37 @@ class CalibrationError(InputError):
     """A calibration file that cannot be read or lacks what is needed."""
 
 
+_ABSENT = object()
+
+
 def _opencv_storage(path: Path) -> dict:
+    """The calibration entries of an OpenCV FileStorage file; an entry that is there but null is None."""
     import cv2
 
-    try:
-        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise CalibrationError(f"{path}: not a readable OpenCV FileStorage file ({e.err})") from None
-    try:
-        def node(name):
-            n = storage.getNode(name)
-            if n.empty() or n.isNone():
-                return None
-            if n.isSeq():
-                return [n.at(i).real() for i in range(n.size())]
-            if n.isMap():
-                return n.mat()
-            return n.real()
+    def node(name):
+        n = storage.getNode(name)
+        if n.empty():
+            return _ABSENT
+        if n.isNone():
+            return None
+        if n.isSeq():
+            return [n.at(i).real() for i in range(n.size())]
+        if n.isMap():
+            return n.mat()
+        return n.string() if n.isString() else n.real()
 
-        values = {key: node(key) for key in (*_K_KEYS, *_D_KEYS, "imageSize", "image_size",
-                                            "image_width", "image_height")}
-    finally:
-        storage.release()
-    return {k: v for k, v in values.items() if v is not None}
+    try:  # a truncated or malformed file raises cv2.error (or, from the constructor, a SystemError around it)
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        try:
+            values = {key: node(key) for key in (*_K_KEYS, *_D_KEYS, "imageSize", "image_size",
+                                                "image_width", "image_height")}
+        finally:
+            storage.release()
+    except (cv2.error, SystemError) as e:
+        reason = str(e.__cause__ or e).strip().splitlines()[-1].split(" error: ")[-1]
+        raise CalibrationError(f"{path}: not a readable OpenCV FileStorage file (truncated or malformed: "
+                               f"{reason})") from None
+    return {k: v for k, v in values.items() if v is not _ABSENT}
 
 
 def _text_mapping(path: Path, text: str) -> dict:
@@ -93,25 +101,38 @@ def _text_mapping(path: Path, text: str) -> dict:
     return data
 
 
+def _shown(value) -> str:
+    """A value read from a calibration file, as the message quotes it."""
+    return repr(np.asarray(value).reshape(-1).tolist() if isinstance(value, np.ndarray) else value)
+
+
 def _matrix(value, path: Path, name: str) -> np.ndarray:
     if isinstance(value, dict):  # ROS style {rows, cols, data}
         value = value.get("data")
     try:
-        return np.asarray(value, dtype=np.float64)
+        matrix = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise CalibrationError(f"{path}: {name} is not a list of numbers") from None
+    if value is None or not np.isfinite(matrix).all():
+        raise CalibrationError(f"{path}: {name} holds values that are not finite numbers ({_shown(value)}); "
+                               "a calibration without them cannot place the horizon")
+    return matrix
 
 
 def _size(data: dict, path: Path) -> tuple[int, int] | None:
-    for key in ("imageSize", "image_size"):
-        if key in data:
-            value = np.asarray(data[key], dtype=np.float64).reshape(-1)
-            if value.size != 2:
-                raise CalibrationError(f"{path}: {key} must be [width, height]")
-            return int(value[0]), int(value[1])
-    for w_key, h_key in (("image_width", "image_height"), ("width", "height")):
-        if w_key in data and h_key in data:
-            return int(data[w_key]), int(data[h_key])
+    """The image size (W, H) the calibration is for, when the file gives one: positive whole numbers."""
+    for keys in (("imageSize",), ("image_size",), ("image_width", "image_height"), ("width", "height")):
+        if not all(k in data for k in keys):
+            continue
+        values = [data[k] for k in keys]
+        try:
+            size = np.asarray(values[0] if len(keys) == 1 else values, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            size = np.zeros(0)
+        if size.size != 2 or not np.isfinite(size).all() or (size <= 0).any() or (size != np.round(size)).any():
+            raise CalibrationError(f"{path}: {' and '.join(keys)} must be the image size [width, height] in pixels, "
+                                   f"two positive whole numbers; got {_shown(values[0] if len(keys) == 1 else values)}")
+        return int(size[0]), int(size[1])
     return None
 
 
@@ -127,6 +148,8 @@ def load_calibration(path) -> Calibration:
             fx, fy, cx, cy = (float(data[k]) for k in ("fx", "fy", "cx", "cy"))
         except (TypeError, ValueError):
             raise CalibrationError(f"{path}: fx, fy, cx and cy must be numbers") from None
+        if not np.isfinite([fx, fy, cx, cy]).all():
+            raise CalibrationError(f"{path}: fx, fy, cx and cy must be finite numbers, got {fx}, {fy}, {cx}, {cy}")
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
     else:
         key = next((k for k in _K_KEYS if k in data), None)
@@ -139,7 +162,8 @@ def load_calibration(path) -> Calibration:
         K = K.reshape(3, 3)
     dist_key = next((k for k in ("distortion", *_D_KEYS) if k in data), None)
     dist = _matrix(data[dist_key], path, dist_key).reshape(-1) if dist_key else None
+    size = _size(data, path)
     try:
-        return Calibration(K, dist, _size(data, path), source=str(path))
+        return Calibration(K, dist, size, source=str(path))
     except ValueError as e:
         raise CalibrationError(f"{path}: {e}") from None

@@ -51,6 +51,8 @@ def _as_distortion(dist) -> np.ndarray | None:
     if dist is None:
         return None
     dist = np.asarray(dist, dtype=np.float64).reshape(-1)
+    if not np.isfinite(dist).all():
+        raise ValueError(f"distortion coefficients must be finite numbers, got {dist.tolist()}")
     if dist.size not in (4, 5, 8, 12, 14):
         raise ValueError(f"distortion has {dist.size} coefficients; OpenCV models have 4, 5, 8, 12 or 14")
     return None if not dist.any() else dist

@@ -30,6 +30,10 @@ MODS_MOUNTING_OFFSETS_RAD = (
 )
 
 
+#: The MODS toolkit's sequence mapping (sequence folder -> seqNN), beside this module.
+TOOLKIT_MAPPING = "mods_sequence_mapping.txt"
+
+
 class ImuError(InputError):
     """An IMU log or reading that cannot be used."""
 
@@ -45,6 +49,36 @@ class Offsets:
         return roll - self.roll, pitch - self.pitch
 
 
+def read_sequence_mapping(path) -> dict[str, int]:
+    """``<folder> seqNN`` lines -> {folder: NN}, the MODS toolkit's sequence mapping format
+    (blank lines and ``#`` comments skipped); any other line is an error naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: sequence mapping not found")
+    mapping = {}
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        parts = line.split()
+        if not parts or parts[0].startswith("#"):
+            continue
+        if len(parts) != 2 or not (parts[1].startswith("seq") and parts[1][3:].isdigit() and int(parts[1][3:]) >= 1):
+            raise ImuError(f"{path}, line {number}: expected '<sequence folder> seqNN', got {line.strip()!r}")
+        if parts[0] in mapping:
+            raise ImuError(f"{path}, line {number}: sequence {parts[0]} is mapped twice")
+        mapping[parts[0]] = int(parts[1][3:])
+    if not mapping:
+        raise ImuError(f"{path}: the sequence mapping has no '<sequence folder> seqNN' lines")
+    return mapping
+
+
+def toolkit_sequence_mapping() -> dict[str, int]:
+    """The MODS toolkit's sequence mapping of the 94 MODS sequences (gt_data/sequence_mapping.txt of
+    bborja/mods_evaluation), carried in this package: the dataset itself has none."""
+    from importlib.resources import as_file, files
+
+    with as_file(files(__package__) / TOOLKIT_MAPPING) as path:
+        return read_sequence_mapping(path)
+
+
 def mods_offsets(sequence_number: int) -> Offsets:
     """The MODS toolkit's mounting offsets for sequence ``seqNN`` (its sequence mapping)."""
     for first, last, pitch, roll in MODS_MOUNTING_OFFSETS_RAD:
@@ -55,19 +89,10 @@ def mods_offsets(sequence_number: int) -> Offsets:
 
 def read_mods_angles(path) -> dict[str, dict[str, tuple[float, float]]]:
     """Raw (roll, pitch) in degrees from ``mods.json``: {sequence folder: {frame stem: angles}}."""
-    sequences = read_mods_json(path, ImuError)
-    angles = {}
-    for seq in sequences:
-        folder = sequence_folder(seq)
-        frames = {}
-        for frame in seq["frames"]:
-            stem = Path(frame["image_file_name"]).stem
-            roll, pitch = frame.get("roll"), frame.get("pitch")
-            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in (roll, pitch)):
-                raise ImuError(f"{path}: sequence {folder}, frame {stem}: roll/pitch missing or not a number")
-            frames[stem] = (float(roll), float(pitch))
-        angles[folder] = frames
-    return angles
+    return {sequence_folder(seq, path, ImuError): {Path(frame["image_file_name"]).stem:
+                                                   (float(frame["roll"]), float(frame["pitch"]))
+                                                   for frame in seq["frames"]}
+            for seq in read_mods_json(path, ImuError)}
 
 
 class ImuLog:
