@@ -16,6 +16,7 @@ from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
 from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from ..errors import InputError
+from ..files import inside
 
 IGNORE_INDEX = 255
 
@@ -25,7 +26,12 @@ class DatasetError(InputError):
 
 
 def _read_list(path: Path) -> list[str]:
-    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    """The names of an image list, one a line, each a name inside the dataset (none climbing out)."""
+    names = []
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if line.strip():
+            inside(path.parent, line.strip(), f"{path}, line {number}")
+            names.append(line.strip())
     if not names:
         raise DatasetError(f"{path}: the image list is empty")
     return [Path(n).stem if Path(n).suffix.lower() in (".jpg", ".png", ".jpeg") else n for n in names]

@@ -141,6 +141,58 @@ def _score(task) -> LarsFrame:
     return evaluate_frame(read_prediction(prediction, palette, outside="wrong"), semantic, panoptic, segments, name)
 
 
+def _image_list(path: Path) -> list[str]:
+    """The frame names of ``image_list.txt``, each one a name inside the split (no folders climbing out)."""
+    from ..files import inside
+
+    names = []
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if line.strip():
+            inside(path.parent, line.strip(), f"{path}, line {number}")
+            names.append(line.strip())
+    return names
+
+
+def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
+    """{frame name: its segments_info} from panoptic_annotations.json, every entry checked: images with
+    ``id`` and a ``file_name`` inside the split, annotations with a known ``image_id`` and segments
+    with integer ``id`` and ``category_id``."""
+    from ..files import inside
+    from .common import EvaluationError
+
+    def fail(what: str):
+        raise EvaluationError(f"{path}: not a LaRS panoptic annotation file ({what})")
+
+    try:
+        data = json.loads(path.read_text(errors="replace"))
+    except json.JSONDecodeError as e:
+        fail(f"not JSON: {e}")
+    if not isinstance(data, dict) or not isinstance(data.get("images"), list) or not isinstance(
+            data.get("annotations"), list):
+        fail("expected an object with the lists images and annotations")
+    names = {}
+    for k, image in enumerate(data["images"]):
+        if not isinstance(image, dict) or "id" not in image or not isinstance(image.get("file_name"), str):
+            fail(f"images[{k}]: expected id and file_name")
+        names[image["id"]] = Path(inside(path.parent, image["file_name"], f"{path}: images[{k}].file_name")).stem
+    annotations = {}
+    for k, annotation in enumerate(data["annotations"]):
+        where = f"annotations[{k}]"
+        if not isinstance(annotation, dict) or annotation.get("image_id") not in names:
+            fail(f"{where}: expected the image_id of one of the images")
+        if "file_name" in annotation:
+            inside(path.parent, str(annotation["file_name"]), f"{path}: {where}.file_name")
+        segments = annotation.get("segments_info")
+        if not isinstance(segments, list):
+            fail(f"{where}: segments_info is missing or not a list")
+        for j, segment in enumerate(segments):
+            if not (isinstance(segment, dict) and all(isinstance(segment.get(key), int) and not isinstance(
+                    segment.get(key), bool) for key in ("id", "category_id"))):
+                fail(f"{where}.segments_info[{j}]: expected integers id and category_id, got {segment!r}")
+        annotations[names[annotation["image_id"]]] = segments
+    return annotations
+
+
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
@@ -151,13 +203,8 @@ def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "e
     for path in (listed, annotations_path):
         if not path.is_file():
             raise EvaluationError(f"{root}: not a LaRS split folder (no {path.name})")
-    try:
-        data = json.loads(annotations_path.read_text())
-        names = {img["id"]: Path(img["file_name"]).stem for img in data["images"]}
-        annotations = {names[a["image_id"]]: a["segments_info"] for a in data["annotations"]}
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise EvaluationError(f"{annotations_path}: not a LaRS panoptic annotation file ({type(e).__name__}: {e})") from None
-    frames_list = [line.strip() for line in listed.read_text().splitlines() if line.strip()]
+    annotations = read_panoptic_annotations(annotations_path)
+    frames_list = _image_list(listed)
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
     absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
     check_missing(absent, len(present), missing, predictions)

@@ -323,6 +323,7 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
     """Score ``predictions/seqNN[/method]/%08dL_pred.png`` against MODD2 ``annotationsV2`` (or ``_rectified``)."""
     from pathlib import Path
 
+    from ..files import inside
     from .common import EvaluationError, check_missing, group_by, run_frames
     from .predictions import set_palette
 
@@ -335,7 +336,7 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
         truth = annotations / sequence / "ground_truth"
         if not truth.is_dir():
             continue
-        folder = predictions / f"seq{number:02d}" / (method or "")
+        folder = inside(predictions, f"seq{number:02d}/{method}", "method") if method else predictions / f"seq{number:02d}"
         boat = root / "USV_parts_masks" / f"{sequence.split('-')[0]}_L.png"
         for mat in sorted(truth.glob("*.mat")):
             prediction = folder / f"{mat.stem}_pred.png"
