@@ -254,3 +254,30 @@ def test_an_out_that_names_a_file_is_refused_before_the_evaluation(tmp_path):
         result = evaluate("--dataset", dataset, "--predictions", tmp_path / "empty", "--out", target)
         assert result.exit_code == 2 and f"--out {target}: {out} is a file" in " ".join(result.stderr.split())
     assert out.read_text() == "keep me"
+
+
+# 12. found by fuzzing: frames one pixel wide
+
+def test_frames_one_pixel_wide_are_scored(tmp_path):
+    from wasr.data.synthetic.writers import write_calibration
+
+    folder, h = "narrow-00000000-00000001", 40
+    frames = [{"id": i, "image_file_name": f"{i:08d}L.jpg", "roll": 0.0, "pitch": 0.0, "exhaustive": 1,
+               "obstacles": [], "water_edges": []} for i in range(2)]
+    (tmp_path / "mods").mkdir()
+    (tmp_path / "mods" / "mods.json").write_text(json.dumps({"dataset": {"sequences": [
+        {"id": 1, "path": f"/{folder}/frames/", "exhaustive": 1, "frames": frames}]}}))
+    write_calibration(tmp_path / "mods" / "calibration" / "calibration-narrow.yaml",
+                      np.array([[50.0, 0, 0], [0, 50.0, 20], [0, 0, 1]]), (1, h))
+    prediction = np.zeros((h, 1, 3), np.uint8)
+    prediction[:20] = (0, 255, 0)  # sky, then an obstacle column: a blob the FP stage looks at
+    for frame in frames:
+        stem = frame["image_file_name"][:-4]
+        write_image(tmp_path / "mods" / "sequences" / folder / "imus" / f"{stem}.png",
+                    (np.arange(h)[:, None] >= 20).astype(np.uint8))
+        write_image(tmp_path / "pred" / folder / f"{stem}.png", prediction)
+    result = evaluate("--dataset", tmp_path / "mods", "--predictions", tmp_path / "pred", "--offsets", "none",
+                      "--out", tmp_path / "out")
+    assert result.exit_code == 0, (result.stderr, result.exception)  # today: IndexError
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["frames"] == 2 and summary["obstacles"]["overall"]["tp"] == 0

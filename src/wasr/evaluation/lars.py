@@ -70,7 +70,12 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
     ``semantic``: GT 0/1/2/255; ``panoptic``: GT RGB; ``segments``: its segments_info."""
     import cv2
 
+    from .common import EvaluationError
+
     h, w = semantic.shape
+    if panoptic.shape[:2] != (h, w) or panoptic.ndim != 3:
+        raise EvaluationError(f"{name}: the panoptic mask is {panoptic.shape[1]}x{panoptic.shape[0]} but the semantic "
+                              f"mask {w}x{h}; a frame's masks have one size")
     prediction = resize_like_pil(prediction, (w, h))
     valid = semantic != IGNORE
     intersection, union = np.zeros(3, np.int64), np.zeros(3, np.int64)

@@ -184,13 +184,23 @@ def evaluate_frame(labels: np.ndarray, sea_edge, obstacles, size=FULL_SIZE, boat
     (x, y, w, h) at ``size`` in MATLAB's 1-based pixel coordinates."""
     import cv2
 
+    from .common import EvaluationError
+
     w, h = size
+    obstacles = np.asarray(obstacles, float).reshape(-1, 4)
+    far = np.array([w, h, w, h]) * 2  # no annotation reaches a frame's size beyond the frame: a wrong file
+    if not (np.isfinite(obstacles).all() and (np.abs(obstacles) <= far).all()):
+        raise EvaluationError(f"{name or 'frame'}: obstacle boxes must be finite numbers [x, y, w, h] on the "
+                              f"{w}x{h} frame")
+    sea_edge = clean_sea_edge(sea_edge, size)
+    if len(sea_edge) < 2 or (sea_edge[:, 1] < -h).any():
+        raise EvaluationError(f"{name or 'frame'}: the sea edge needs at least 2 finite vertices on the {w}x{h} "
+                              f"frame, it has {len(sea_edge)}{' and some far above it' if len(sea_edge) else ''}")
     labels = labels.copy()
     if boat_mask is not None:  # parts of the boat in view count as water
         parts = cv2.resize(boat_mask.astype(np.uint8), (labels.shape[1], labels.shape[0]),
                            interpolation=cv2.INTER_NEAREST) > 0
         labels[parts] = 1
-    sea_edge = clean_sea_edge(sea_edge, size)
     large, small = split_obstacles(obstacles, sea_edge, size)
     water, detections = detect(labels, size, sky_holes)
     segmentation = cv2.resize(water.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
@@ -301,8 +311,11 @@ def read_annotation(path) -> tuple[np.ndarray, np.ndarray]:
         obstacles = np.asarray(annotations.get("obstacles", []), float).reshape(-1, 4)
     except (OSError, ValueError, KeyError, TypeError, IndexError, MatReadError) as e:  # scipy versions differ
         raise EvaluationError(f"{path}: not a MODD2 annotation file ({type(e).__name__}: {e})") from None
-    if len(edge) < 2:
-        raise EvaluationError(f"{path}: the sea edge has {len(edge)} vertices; at least 2 are needed")
+    if len(clean_sea_edge(edge)) < 2:
+        raise EvaluationError(f"{path}: the sea edge has {len(clean_sea_edge(edge))} finite vertices; "
+                              "at least 2 are needed")
+    if not np.isfinite(obstacles).all():
+        raise EvaluationError(f"{path}: annotations.obstacles holds values that are not finite numbers")
     return edge, obstacles
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..geometry import danger_zone_mask
 from ..masks import column_starts, components, morph, morph_starts, polygon_mask
-from .common import f1_score, ratio
+from .common import EvaluationError, f1_score, ratio
 
 MIN_OVERLAP = 0.5
 AREA_THRESHOLD = 25
@@ -63,16 +63,33 @@ def _erase_boxes(arrays, boxes) -> None:
             a[r0:r1, c0:c1] = 0
 
 
-def prepare_annotations(frame: dict) -> dict:
-    """Boxes [x, y, w, h] -> rounded [x1, y1, x2, y2]; edge vertices rounded (still 1-based)."""
+def prepare_annotations(frame: dict, size: tuple[int, int] | None = None) -> dict:
+    """Boxes [x, y, w, h] -> rounded [x1, y1, x2, y2]; edge vertices rounded (still 1-based).
+
+    A box that is not 4 finite numbers >= 0, or an edge that is not finite, is an
+    EvaluationError; so is, given the frame's ``size`` (W, H), one that reaches more than a
+    frame's width or height beyond its borders (no annotation does: it is a wrong file)."""
+    w, h = size or (math.inf, math.inf)
     obstacles = []
     for o in frame.get("obstacles", []):
-        box = np.round(np.asarray(o["bbox"], float)).astype(int)
+        box = np.asarray(o["bbox"], float).reshape(-1)
+        if (box.size != 4 or not np.isfinite(box).all() or (box < 0).any() or not np.isfinite(o["area"])
+                or box[0] + box[2] > 2 * w or box[1] + box[3] > 2 * h):
+            raise EvaluationError(f"obstacle {o.get('id')}: bbox {o['bbox']} and area {o['area']} must be "
+                                  "finite, the box [x, y, w, h] on the image")
+        box = np.round(box).astype(int)
         box[2] += box[0]
         box[3] += box[1]
         obstacles.append({**o, "bbox": box})
-    edges = [{"x_axis": np.round(np.asarray(e["x_axis"], float)), "y_axis": np.round(np.asarray(e["y_axis"], float))}
+    edges = [{"x_axis": np.asarray(e["x_axis"], float), "y_axis": np.asarray(e["y_axis"], float)}
              for e in frame.get("water_edges", [])]
+    for e in edges:
+        x, y = e["x_axis"], e["y_axis"]
+        if not (x.shape == y.shape and x.ndim == 1 and np.isfinite(x).all() and np.isfinite(y).all()
+                and (np.abs(x - w / 2) <= 1.5 * w).all() and (np.abs(y - h / 2) <= 1.5 * h).all()):
+            raise EvaluationError("a water edge's x_axis and y_axis must be finite numbers, as many of each, "
+                                  "on the image")
+        e["x_axis"], e["y_axis"] = np.round(x), np.round(y)
     return {**frame, "obstacles": obstacles, "water_edges": edges}
 
 
@@ -338,7 +355,11 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     """Score one frame.  ``prediction``: class ids at the image size; ``roll``/``pitch``:
     IMU angles with the mounting offsets already subtracted; ``horizon``: the 0/1 IMU mask."""
     h, w = prediction.shape
-    gt = prepare_annotations(gt_frame)
+    for what, mask in (("horizon", horizon), ("ignore mask", ignore_mask)):
+        if mask is not None and mask.shape != (h, w):
+            raise EvaluationError(f"{sequence}/{name}: the {what} is {mask.shape[1]}x{mask.shape[0]} but the "
+                                  f"prediction {w}x{h}; both must be at the frame's size")
+    gt = prepare_annotations(gt_frame, (w, h))
     danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=1.0, range_m=15.0)
     horizon = horizon.astype(np.uint8)  # a copy: its first column changes below
     obstacle = (prediction == 0).view(np.uint8)
@@ -357,10 +378,11 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     fps = fps_d = 0
     fp_boxes = []
     if exhaustive:
-        horizon[:, 0] = horizon[:, 1]
-        if start is not None:
-            start = start.copy()
-            start[0] = start[1]
+        if w > 1:  # the toolkit's copy of column 1 into column 0; a frame 1 px wide has only column 0
+            horizon[:, 0] = horizon[:, 1]
+            if start is not None:
+                start = start.copy()
+                start[0] = start[1]
         eroded = _horizon_morph(horizon, 101, "erode", start)
         gt_above = np.zeros((h, w), np.uint8)
         for g in tp + fn:

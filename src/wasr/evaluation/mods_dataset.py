@@ -140,8 +140,12 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
                 continue
             coverage = coverage_all[s][i] if coverage_all else None
             exhaustive = seq.get("exhaustive", 1) == 1 and frame.get("exhaustive", 1) == 1
+            roll, pitch = frame["roll"] - roll_offset, frame["pitch"] - pitch_offset
+            if max(abs(roll), abs(pitch)) > 90:
+                raise EvaluationError(f"{path}: sequence {folder}, frame {stem}: roll {roll:g}, pitch {pitch:g} "
+                                      "degrees (after the mounting offsets) are beyond +-90; mods.json holds degrees")
             tasks.append((prediction, frame, coverage, root / "sequences" / folder / "imus" / f"{stem}.png",
-                          frame["roll"] - roll_offset, frame["pitch"] - pitch_offset, calibration.K, calibration.dist,
+                          roll, pitch, calibration.K, calibration.dist,
                           exhaustive, ignore if ignore.is_file() else None, folder, stem, options))
     check_missing(absent, len(tasks), missing, predictions)
     colours = set_palette((t[0] for t in tasks), palette)  # once per set; each frame is checked against it

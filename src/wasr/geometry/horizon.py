@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 #: How far ahead, and how far to either side, the far points of the distorted path lie.
 FAR_DISTANCE_M = 50_000.0
 FAR_ANGLE_DEG = 40.0
@@ -21,9 +23,9 @@ FAR_ANGLE_DEG = 40.0
 def _check_angle(name: str, value: float) -> float:
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError(f"{name} is {value}: the IMU reading is missing or not a number")
+        raise InputError(f"{name} is {value}: the IMU reading is missing or not a number")
     if abs(value) > 90.0:
-        raise ValueError(f"{name} of {value:g} degrees is beyond +-90: the camera would be "
+        raise InputError(f"{name} of {value:g} degrees is beyond +-90: the camera would be "
                          "upside down or facing backwards (check the units: degrees are expected)")
     return value
 
@@ -41,9 +43,9 @@ def camera_rotation(roll_deg: float, pitch_deg: float) -> np.ndarray:
 def _as_intrinsics(K) -> np.ndarray:
     K = np.asarray(K, dtype=np.float64)
     if K.shape != (3, 3) or not np.isfinite(K).all():
-        raise ValueError(f"K must be a finite 3 x 3 camera matrix, got shape {K.shape}")
+        raise InputError(f"K must be a finite 3 x 3 camera matrix, got shape {K.shape}")
     if K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise ValueError(f"K has focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g}: both must be positive")
+        raise InputError(f"K has focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g}: both must be positive")
     return K
 
 
@@ -52,9 +54,9 @@ def _as_distortion(dist) -> np.ndarray | None:
         return None
     dist = np.asarray(dist, dtype=np.float64).reshape(-1)
     if not np.isfinite(dist).all():
-        raise ValueError(f"distortion coefficients must be finite numbers, got {dist.tolist()}")
+        raise InputError(f"distortion coefficients must be finite numbers, got {dist.tolist()}")
     if dist.size not in (4, 5, 8, 12, 14):
-        raise ValueError(f"distortion has {dist.size} coefficients; OpenCV models have 4, 5, 8, 12 or 14")
+        raise InputError(f"distortion has {dist.size} coefficients; OpenCV models have 4, 5, 8, 12 or 14")
     return None if not dist.any() else dist
 
 
