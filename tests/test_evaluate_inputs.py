@@ -281,3 +281,19 @@ def test_frames_one_pixel_wide_are_scored(tmp_path):
     assert result.exit_code == 0, (result.stderr, result.exception)  # today: IndexError
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["frames"] == 2 and summary["obstacles"]["overall"]["tp"] == 0
+
+
+# what a new user gets wrong next: named, with the fix
+
+def test_a_wrong_folder_or_a_misspelt_sequence_is_named(tmp_path):
+    dataset, predictions = mods_copy(tmp_path)
+    result = evaluate("--dataset", dataset, "--predictions", tmp_path / "nowhere", "--out", tmp_path / "o")
+    assert result.exit_code == 2 and "nowhere: the predictions folder does not exist" in result.stderr
+    (predictions / FIRST).rename(predictions / "synth1-00000000-00000005")
+    result = evaluate("--dataset", dataset, "--predictions", predictions, "--out", tmp_path / "o")
+    assert result.exit_code == 2 and "6 of 18 prediction files are missing" in result.stderr
+    assert "holds synth1-00000000-00000005, which belong to no frame of the dataset" in result.stderr
+    result = evaluate("--dataset", CASE / "lars", "--predictions", CASE / "lars_predictions", "--out", tmp_path / "o")
+    assert result.exit_code == 2 and "it has image_list.txt: a LaRS folder (--protocol lars)" in result.stderr
+    result = evaluate("--dataset", dataset / "sequences", "--predictions", predictions, "--out", tmp_path / "o")
+    assert result.exit_code == 2 and f"its parent {dataset} has mods.json" in result.stderr

@@ -23,12 +23,33 @@ def f1_score(tp: int, fp: int, fn: int) -> float | None:
     return ratio(2 * tp, 2 * tp + fp + fn)
 
 
-def check_missing(absent: list[Path], found: int, missing: str, predictions: Path) -> None:
-    """Stop on missing prediction files (count and first paths) unless ``missing == "skip"``."""
+#: What marks each protocol's dataset folder, to tell a user who gave the wrong one.
+LAYOUTS = {"mods": "mods.json", "lars": "image_list.txt", "modd2": "annotationsV2"}
+
+
+def not_a_dataset(root: Path, protocol: str, missing: str) -> EvaluationError:
+    """The error for a ``root`` that is no dataset of ``protocol``, saying which protocol's it looks like."""
+    hint = ""
+    for other, marker in LAYOUTS.items():
+        if other != protocol and (root / marker).exists():
+            hint = f"; it has {marker}: a {other.upper() if other != 'lars' else 'LaRS'} folder (--protocol {other})"
+        elif other == protocol and (root.parent / marker).exists():
+            hint = f"; its parent {root.parent} has {marker}"
+    return EvaluationError(f"{root}: not a {protocol.upper() if protocol != 'lars' else 'LaRS split'} folder "
+                           f"(no {missing}){hint}")
+
+
+def check_missing(absent: list[Path], found: int, missing: str, predictions: Path, strays: list[str] = ()) -> None:
+    """Stop on missing prediction files (count and first paths) unless ``missing == "skip"``; ``strays``:
+    entries of ``predictions`` that belong to no frame (a misspelt sequence folder), named in the error."""
+    if not Path(predictions).is_dir():
+        raise EvaluationError(f"{predictions}: the predictions folder does not exist")
     if absent and missing == "error":
         listing = "\n  ".join(str(p) for p in absent[:5])
+        extra = (f"\n{predictions} holds {', '.join(strays[:5])}{', ...' if len(strays) > 5 else ''}, which "
+                 "belong to no frame of the dataset (a misspelt name?)") if strays else ""
         raise EvaluationError(f"{len(absent)} of {len(absent) + found} prediction files are missing, e.g.\n  "
-                              f"{listing}\nWrite them, or score the frames that have one (--skip-missing, "
+                              f"{listing}{extra}\nWrite them, or score the frames that have one (--skip-missing, "
                               "missing='skip').")
     if not found:
         raise EvaluationError(f"{predictions}: no prediction files for this dataset")

@@ -201,13 +201,13 @@ def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
-    from .common import EvaluationError, check_missing, run_frames
+    from .common import EvaluationError, check_missing, not_a_dataset, run_frames
 
     root, predictions = Path(dataset), Path(predictions)
     listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
     for path in (listed, annotations_path):
         if not path.is_file():
-            raise EvaluationError(f"{root}: not a LaRS split folder (no {path.name})")
+            raise not_a_dataset(root, "lars", path.name)
     annotations = read_panoptic_annotations(annotations_path)
     frames_list = _image_list(listed)
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]

@@ -337,13 +337,13 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
     from pathlib import Path
 
     from ..files import inside
-    from .common import EvaluationError, check_missing, group_by, run_frames
+    from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
     from .predictions import set_palette
 
     root, predictions = Path(dataset), Path(predictions)
     annotations = root / ("annotationsV2_rectified" if rectified else "annotationsV2")
     if not annotations.is_dir():
-        raise EvaluationError(f"{root}: not a MODD2 folder (no {annotations.name}/)")
+        raise not_a_dataset(root, "modd2", f"{annotations.name}/")
     tasks, absent = [], []
     for number, sequence in enumerate(SEQUENCES, start=1):
         truth = annotations / sequence / "ground_truth"

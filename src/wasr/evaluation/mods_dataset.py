@@ -15,7 +15,7 @@ from ..geometry.imu import read_sequence_mapping, toolkit_sequence_mapping
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
 from ..mods_format import read_coverage, read_mods_json, sequence_folder
-from .common import EvaluationError, check_missing, group_by, run_frames
+from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
 from .mods import FrameResult, evaluate_frame, summarise
 from .predictions import read_prediction, resize_nearest, set_palette
 
@@ -107,7 +107,7 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
                               "(give one or the other)")
     path = root / "mods.json"
     if not path.is_file():
-        raise EvaluationError(f"{root}: not a MODS folder (no mods.json)")
+        raise not_a_dataset(root, "mods", "mods.json")
     sequences_gt = read_mods_json(path, EvaluationError)
     if not sequences_gt:
         raise EvaluationError(f"{path}: lists no sequences")
@@ -147,7 +147,8 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
             tasks.append((prediction, frame, coverage, root / "sequences" / folder / "imus" / f"{stem}.png",
                           roll, pitch, calibration.K, calibration.dist,
                           exhaustive, ignore if ignore.is_file() else None, folder, stem, options))
-    check_missing(absent, len(tasks), missing, predictions)
+    strays = sorted(p.name for p in predictions.iterdir() if p.name not in folders) if predictions.is_dir() else []
+    check_missing(absent, len(tasks), missing, predictions, strays)
     colours = set_palette((t[0] for t in tasks), palette)  # once per set; each frame is checked against it
     results = run_frames(_score, [(*t, colours) for t in tasks], workers, progress)
     summary = summarise(results)
