@@ -297,3 +297,15 @@ def test_a_wrong_folder_or_a_misspelt_sequence_is_named(tmp_path):
     assert result.exit_code == 2 and "it has image_list.txt: a LaRS folder (--protocol lars)" in result.stderr
     result = evaluate("--dataset", dataset / "sequences", "--predictions", predictions, "--out", tmp_path / "o")
     assert result.exit_code == 2 and f"its parent {dataset} has mods.json" in result.stderr
+
+
+def test_missing_horizon_masks_and_an_ignore_mask_of_another_size_are_named(tmp_path):
+    dataset, predictions = mods_copy(tmp_path)
+    ignore = dataset / "sequences" / "synth02-00000000-00000005" / "ignore_mask.png"
+    write_image(ignore, np.zeros((100, 100), np.uint8))
+    result = evaluate("--dataset", dataset, "--predictions", predictions, "--out", tmp_path / "o")
+    assert result.exit_code == 2 and f"{ignore}: the ignore mask is 100x100 but the frames are 256x192" in " ".join(
+        result.stderr.split())
+    shutil.rmtree(dataset / "sequences" / FIRST / "imus")
+    result = evaluate("--dataset", dataset, "--predictions", predictions, "--out", tmp_path / "o")
+    assert result.exit_code == 2 and "6 horizon masks (imus/) of the frames to score are missing" in result.stderr

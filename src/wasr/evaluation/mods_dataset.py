@@ -83,6 +83,9 @@ def _score(task) -> FrameResult:
                               "a prediction must have the frame's shape (any scale)")
     prediction = resize_nearest(raw, (w, h))
     ignore = _ignore_mask(ignore_path) if ignore_path else None
+    if ignore is not None and ignore.shape != (h, w):
+        raise EvaluationError(f"{ignore_path}: the ignore mask is {ignore.shape[1]}x{ignore.shape[0]} but the frames "
+                              f"are {w}x{h} (their horizon masks in imus/)")
     return evaluate_frame(prediction, gt_frame, coverage, (horizon > 0).view(np.uint8), roll, pitch, K, dist,
                           exhaustive, ignore, folder, stem, **options)
 
@@ -149,6 +152,11 @@ def evaluate_mods(dataset, predictions, palette: str = "auto", offsets: str = "t
                           exhaustive, ignore if ignore.is_file() else None, folder, stem, options))
     strays = sorted(p.name for p in predictions.iterdir() if p.name not in folders) if predictions.is_dir() else []
     check_missing(absent, len(tasks), missing, predictions, strays)
+    no_horizon = [t[3] for t in tasks if not t[3].is_file()]
+    if no_horizon:
+        raise EvaluationError(f"{len(no_horizon)} horizon masks (imus/) of the frames to score are missing, e.g. "
+                              f"{no_horizon[0]}; MODS ships them beside the frames (wasr horizon --mods-json makes "
+                              "them from a calibration)")
     colours = set_palette((t[0] for t in tasks), palette)  # once per set; each frame is checked against it
     results = run_frames(_score, [(*t, colours) for t in tasks], workers, progress)
     summary = summarise(results)
