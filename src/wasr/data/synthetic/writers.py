@@ -3,8 +3,10 @@
 The layouts follow PROTOCOLS.md and the published tools: MaSTr1325 as the PyTorch WaSR
 reads it (``images/``, ``masks/NAMEm.png``, ``imus/``, image lists and dataset YAMLs),
 MODS as the MODS toolkit reads it (``mods.json``, ``dextr_coverage.json``,
-``sequences/<seq>/frames|imus``, ``calibration/calibration-<prefix>.yaml``, a sequence
-mapping), and a LaRS split (``image_list.txt``, ``images/``, ``semantic_masks/``,
+``sequences/<seq>/frames|imus``, ``calibration/calibration-<prefix>.yaml``; beside them two
+files a real MODS download lacks: ``sequence_mapping.txt``, the toolkit's table for the
+``synthNN`` folders, which are not in its table of the real sequences, and
+``imu_offsets.json``, the true mounting offsets), and a LaRS split (``image_list.txt``, ``images/``, ``semantic_masks/``,
 ``panoptic_masks/``, ``panoptic_annotations.json``).
 """
 
