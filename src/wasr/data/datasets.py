@@ -25,8 +25,9 @@ class DatasetError(InputError):
     """A dataset folder that does not have the expected layout or content."""
 
 
-def _read_list(path: Path) -> list[str]:
-    """The names of an image list, one a line, each a name inside the dataset (none climbing out)."""
+def read_image_list(path: Path) -> list[str]:
+    """The names of an image list (MaSTr1325 splits, LaRS image_list.txt), one a line, without an image
+    suffix; each must be a name inside the dataset (none absolute or climbing out)."""
     names = []
     for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
         if line.strip():
@@ -96,7 +97,7 @@ class MaSTr1325:
             listed = Path(split) if Path(split).suffix == ".txt" else self.root / f"{split}_images.txt"
             if not listed.is_file():
                 raise DatasetError(f"{listed}: split list not found")
-            self.names = _read_list(listed)
+            self.names = read_image_list(listed)
         missing = [n for n in self.names if not (self.image_dir / f"{n}.jpg").is_file()]
         if missing:
             raise DatasetError(f"{self.image_dir}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")
@@ -141,7 +142,7 @@ class LaRS:
         listed = self.root / "image_list.txt"
         if not listed.is_file():
             raise DatasetError(f"{self.root}: not a LaRS split folder (no image_list.txt)")
-        self.names = _read_list(listed)
+        self.names = read_image_list(listed)
         if masks and not (self.root / "semantic_masks").is_dir():
             raise DatasetError(f"{self.root}: no semantic_masks/ folder")
         missing = [n for n in self.names if not (self.root / "images" / f"{n}.jpg").is_file()]

@@ -146,18 +146,6 @@ def _score(task) -> LarsFrame:
     return evaluate_frame(read_prediction(prediction, palette, outside="wrong"), semantic, panoptic, segments, name)
 
 
-def _image_list(path: Path) -> list[str]:
-    """The frame names of ``image_list.txt``, each one a name inside the split (no folders climbing out)."""
-    from ..files import inside
-
-    names = []
-    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
-        if line.strip():
-            inside(path.parent, line.strip(), f"{path}, line {number}")
-            names.append(line.strip())
-    return names
-
-
 def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
     """{frame name: its segments_info} from panoptic_annotations.json, every entry checked: images with
     ``id`` and a ``file_name`` inside the split, annotations with a known ``image_id`` and segments
@@ -201,6 +189,7 @@ def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
+    from ..data.datasets import read_image_list
     from .common import EvaluationError, check_missing, not_a_dataset, run_frames
 
     root, predictions = Path(dataset), Path(predictions)
@@ -209,7 +198,7 @@ def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "e
         if not path.is_file():
             raise not_a_dataset(root, "lars", path.name)
     annotations = read_panoptic_annotations(annotations_path)
-    frames_list = _image_list(listed)
+    frames_list = read_image_list(listed)
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
     absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
     check_missing(absent, len(present), missing, predictions)
