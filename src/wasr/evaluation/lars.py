@@ -74,7 +74,7 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
 
     h, w = semantic.shape
     if panoptic.shape[:2] != (h, w) or panoptic.ndim != 3:
-        raise EvaluationError(f"{name}: the panoptic mask is {panoptic.shape[1]}x{panoptic.shape[0]} but the semantic "
+        raise EvaluationError(f"{name or 'frame'}: the panoptic mask is {panoptic.shape[1]}x{panoptic.shape[0]} but the semantic "
                               f"mask {w}x{h}; a frame's masks have one size")
     prediction = resize_like_pil(prediction, (w, h))
     valid = semantic != IGNORE

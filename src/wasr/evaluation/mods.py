@@ -357,7 +357,7 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     h, w = prediction.shape
     for what, mask in (("horizon", horizon), ("ignore mask", ignore_mask)):
         if mask is not None and mask.shape != (h, w):
-            raise EvaluationError(f"{sequence}/{name}: the {what} is {mask.shape[1]}x{mask.shape[0]} but the "
+            raise EvaluationError(f"{'/'.join(filter(None, (sequence, name))) or 'frame'}: the {what} is {mask.shape[1]}x{mask.shape[0]} but the "
                                   f"prediction {w}x{h}; both must be at the frame's size")
     gt = prepare_annotations(gt_frame, (w, h))
     danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=1.0, range_m=15.0)
