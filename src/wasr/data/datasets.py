@@ -8,15 +8,15 @@ uses them directly: ``image`` RGB uint8 (H, W, 3), ``labels`` uint8 (H, W) with
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
-from ..mods_format import read_mods_json, sequence_folder
+from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from ..errors import InputError
+from ..files import inside
 
 IGNORE_INDEX = 255
 
@@ -25,8 +25,14 @@ class DatasetError(InputError):
     """A dataset folder that does not have the expected layout or content."""
 
 
-def _read_list(path: Path) -> list[str]:
-    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+def read_image_list(path: Path) -> list[str]:
+    """The names of an image list (MaSTr1325 splits, LaRS image_list.txt), one a line, without an image
+    suffix; each must be a name inside the dataset (none absolute or climbing out)."""
+    names = []
+    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if line.strip():
+            inside(path.parent, line.strip(), f"{path}, line {number}")
+            names.append(line.strip())
     if not names:
         raise DatasetError(f"{path}: the image list is empty")
     return [Path(n).stem if Path(n).suffix.lower() in (".jpg", ".png", ".jpeg") else n for n in names]
@@ -91,7 +97,7 @@ class MaSTr1325:
             listed = Path(split) if Path(split).suffix == ".txt" else self.root / f"{split}_images.txt"
             if not listed.is_file():
                 raise DatasetError(f"{listed}: split list not found")
-            self.names = _read_list(listed)
+            self.names = read_image_list(listed)
         missing = [n for n in self.names if not (self.image_dir / f"{n}.jpg").is_file()]
         if missing:
             raise DatasetError(f"{self.image_dir}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")
@@ -136,7 +142,7 @@ class LaRS:
         listed = self.root / "image_list.txt"
         if not listed.is_file():
             raise DatasetError(f"{self.root}: not a LaRS split folder (no image_list.txt)")
-        self.names = _read_list(listed)
+        self.names = read_image_list(listed)
         if masks and not (self.root / "semantic_masks").is_dir():
             raise DatasetError(f"{self.root}: no semantic_masks/ folder")
         missing = [n for n in self.names if not (self.root / "images" / f"{n}.jpg").is_file()]
@@ -172,7 +178,7 @@ class MODS:
             raise DatasetError(f"{self.root}: not a MODS folder (no mods.json)")
         self.sequences = read_mods_json(path, DatasetError)
         coverage_path = self.root / "dextr_coverage.json"
-        self.coverage = json.loads(coverage_path.read_text())["sequences"] if coverage_path.is_file() else None
+        self.coverage = read_coverage(coverage_path, self.sequences, DatasetError) if coverage_path.is_file() else None
         self.calibration_dir = Path(calibration_dir) if calibration_dir else self.root / "calibration"
         self.index = []
         self.calibrations = {}
@@ -209,7 +215,7 @@ class MODS:
             "roll": frame["roll"], "pitch": frame["pitch"],
             "exhaustive": bool(frame.get("exhaustive", 1)) and bool(seq.get("exhaustive", 1)),
             "obstacles": frame["obstacles"],
-            "coverage": self.coverage[s]["frames"][i]["obstacles"] if self.coverage else None,
+            "coverage": self.coverage[s][i] if self.coverage else None,
             "water_edges": [np.stack([np.asarray(e["x_axis"], float), np.asarray(e["y_axis"], float)], 1) - 1
                             for e in frame["water_edges"] if len(e["x_axis"])],
             "calibration": self.calibrations[folder],

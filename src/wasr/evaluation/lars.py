@@ -70,7 +70,12 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
     ``semantic``: GT 0/1/2/255; ``panoptic``: GT RGB; ``segments``: its segments_info."""
     import cv2
 
+    from .common import EvaluationError
+
     h, w = semantic.shape
+    if panoptic.shape[:2] != (h, w) or panoptic.ndim != 3:
+        raise EvaluationError(f"{name or 'frame'}: the panoptic mask is {panoptic.shape[1]}x{panoptic.shape[0]} but the semantic "
+                              f"mask {w}x{h}; a frame's masks have one size")
     prediction = resize_like_pil(prediction, (w, h))
     valid = semantic != IGNORE
     intersection, union = np.zeros(3, np.int64), np.zeros(3, np.int64)
@@ -106,25 +111,28 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
 
 
 def summarise(frames: list[LarsFrame]) -> dict:
-    """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages)."""
+    """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages).
+
+    A figure with nothing to measure is None: a class IoU with an empty union (mIoU is the
+    mean of the others), precision, recall and F1 without obstacles annotated or predicted,
+    water-edge accuracy without a water edge, and Q when mIoU or F1 is None."""
+    from .common import f1_score, ratio
+
     intersection = sum(f.intersection for f in frames)
     union = sum(f.union for f in frames)
-    iou = {name: float(intersection[c] / union[c]) if union[c] else 1.0
-           for c, name in enumerate(("obstacle", "water", "sky"))}
-    miou = float(np.mean(list(iou.values())))
+    iou = {name: ratio(float(intersection[c]), float(union[c])) for c, name in enumerate(("obstacle", "water", "sky"))}
+    defined = [v for v in iou.values() if v is not None]
+    miou = float(np.mean(defined)) if defined else None
     tp, fn, fp = (sum(getattr(f, k) for f in frames) for k in ("tp", "fn", "fp"))
-    precision = tp / (tp + fp) if tp + fp else 0.0
-    recall = tp / (tp + fn) if tp + fn else 0.0
-    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-    we_area = sum(f.we_area for f in frames)
-    water = sum(f.water_area for f in frames)
+    f1 = f1_score(tp, fp, fn)
     return {
         "protocol": "lars",
         "frames": len(frames),
-        "segmentation": {"miou": miou, "iou": iou, "q": miou * f1},
-        "water_edge": {"accuracy": sum(f.we_correct for f in frames) / we_area if we_area else 1.0},
-        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": precision, "recall": recall},
-                      "fp_water_share": sum(f.fp_area for f in frames) / water if water else 0.0},
+        "segmentation": {"miou": miou, "iou": iou, "q": None if miou is None or f1 is None else miou * f1},
+        "water_edge": {"accuracy": ratio(sum(f.we_correct for f in frames), sum(f.we_area for f in frames))},
+        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": ratio(tp, tp + fp),
+                                  "recall": ratio(tp, tp + fn)},
+                      "fp_water_share": ratio(sum(f.fp_area for f in frames), sum(f.water_area for f in frames))},
     }
 
 
@@ -135,26 +143,62 @@ def _score(task) -> LarsFrame:
     root, prediction, segments, name, palette = task
     semantic = read_mask(root / "semantic_masks" / f"{name}.png")
     panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
-    return evaluate_frame(read_prediction(prediction, palette, unknown=IGNORE), semantic, panoptic, segments, name)
+    return evaluate_frame(read_prediction(prediction, palette, outside="wrong"), semantic, panoptic, segments, name)
+
+
+def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
+    """{frame name: its segments_info} from panoptic_annotations.json, every entry checked: images with
+    ``id`` and a ``file_name`` inside the split, annotations with a known ``image_id`` and segments
+    with integer ``id`` and ``category_id``."""
+    from ..files import inside
+    from .common import EvaluationError
+
+    def fail(what: str):
+        raise EvaluationError(f"{path}: not a LaRS panoptic annotation file ({what})")
+
+    try:
+        data = json.loads(path.read_text(errors="replace"))
+    except json.JSONDecodeError as e:
+        fail(f"not JSON: {e}")
+    if not isinstance(data, dict) or not isinstance(data.get("images"), list) or not isinstance(
+            data.get("annotations"), list):
+        fail("expected an object with the lists images and annotations")
+    names = {}
+    for k, image in enumerate(data["images"]):
+        if not isinstance(image, dict) or "id" not in image or not isinstance(image.get("file_name"), str):
+            fail(f"images[{k}]: expected id and file_name")
+        names[image["id"]] = Path(inside(path.parent, image["file_name"], f"{path}: images[{k}].file_name")).stem
+    annotations = {}
+    for k, annotation in enumerate(data["annotations"]):
+        where = f"annotations[{k}]"
+        if not isinstance(annotation, dict) or annotation.get("image_id") not in names:
+            fail(f"{where}: expected the image_id of one of the images")
+        if "file_name" in annotation:
+            inside(path.parent, str(annotation["file_name"]), f"{path}: {where}.file_name")
+        segments = annotation.get("segments_info")
+        if not isinstance(segments, list):
+            fail(f"{where}: segments_info is missing or not a list")
+        for j, segment in enumerate(segments):
+            if not (isinstance(segment, dict) and all(isinstance(segment.get(key), int) and not isinstance(
+                    segment.get(key), bool) for key in ("id", "category_id"))):
+                fail(f"{where}.segments_info[{j}]: expected integers id and category_id, got {segment!r}")
+        annotations[names[annotation["image_id"]]] = segments
+    return annotations
 
 
 def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
                   progress=None) -> tuple[dict, list[LarsFrame]]:
     """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
-    from .common import EvaluationError, check_missing, run_frames
+    from ..data.datasets import read_image_list
+    from .common import EvaluationError, check_missing, not_a_dataset, run_frames
 
     root, predictions = Path(dataset), Path(predictions)
     listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
     for path in (listed, annotations_path):
         if not path.is_file():
-            raise EvaluationError(f"{root}: not a LaRS split folder (no {path.name})")
-    try:
-        data = json.loads(annotations_path.read_text())
-        names = {img["id"]: Path(img["file_name"]).stem for img in data["images"]}
-        annotations = {names[a["image_id"]]: a["segments_info"] for a in data["annotations"]}
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise EvaluationError(f"{annotations_path}: not a LaRS panoptic annotation file ({type(e).__name__}: {e})") from None
-    frames_list = [line.strip() for line in listed.read_text().splitlines() if line.strip()]
+            raise not_a_dataset(root, "lars", path.name)
+    annotations = read_panoptic_annotations(annotations_path)
+    frames_list = read_image_list(listed)
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
     absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
     check_missing(absent, len(present), missing, predictions)

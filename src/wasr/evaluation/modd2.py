@@ -184,13 +184,23 @@ def evaluate_frame(labels: np.ndarray, sea_edge, obstacles, size=FULL_SIZE, boat
     (x, y, w, h) at ``size`` in MATLAB's 1-based pixel coordinates."""
     import cv2
 
+    from .common import EvaluationError
+
     w, h = size
+    obstacles = np.asarray(obstacles, float).reshape(-1, 4)
+    far = np.array([w, h, w, h]) * 2  # no annotation reaches a frame's size beyond the frame: a wrong file
+    if not (np.isfinite(obstacles).all() and (np.abs(obstacles) <= far).all()):
+        raise EvaluationError(f"{name or 'frame'}: obstacle boxes must be finite numbers [x, y, w, h] on the "
+                              f"{w}x{h} frame")
+    sea_edge = clean_sea_edge(sea_edge, size)
+    if len(sea_edge) < 2 or (sea_edge[:, 1] < -h).any():
+        raise EvaluationError(f"{name or 'frame'}: the sea edge needs at least 2 finite vertices on the {w}x{h} "
+                              f"frame, it has {len(sea_edge)}{' and some far above it' if len(sea_edge) else ''}")
     labels = labels.copy()
     if boat_mask is not None:  # parts of the boat in view count as water
         parts = cv2.resize(boat_mask.astype(np.uint8), (labels.shape[1], labels.shape[0]),
                            interpolation=cv2.INTER_NEAREST) > 0
         labels[parts] = 1
-    sea_edge = clean_sea_edge(sea_edge, size)
     large, small = split_obstacles(obstacles, sea_edge, size)
     water, detections = detect(labels, size, sky_holes)
     segmentation = cv2.resize(water.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
@@ -261,14 +271,16 @@ def _match(detections, gts, large, segmentation, gt_mask):
 
 
 def summarise(frames: list[Modd2Frame], height: int = FULL_SIZE[1]) -> dict:
-    """mu_edg (std) in pixels, TP, FP, FN and F, as the MODD2 script prints them (F as a fraction)."""
+    """mu_edg (std) in pixels, TP, FP, FN and F, as the MODD2 script prints them (F as a fraction);
+    F is None with TP + FP + FN = 0, the std None for fewer than two frames."""
+    from .common import f1_score
+
     rmse = np.array([f.rmse for f in frames])
     tp, fp, fn = (sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn"))
     return {"protocol": "modd2", "frames": len(frames),
-            "water_edge": {"error_px": float(rmse.mean() * height) if len(rmse) else 0.0,
-                           "std_px": float(rmse.std(ddof=1) * height) if len(rmse) > 1 else 0.0},
-            "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn,
-                                      "f1": 2 * tp / (2 * tp + fp + fn) if (2 * tp + fp + fn) else 1.0}}}
+            "water_edge": {"error_px": float(rmse.mean() * height) if len(rmse) else None,
+                           "std_px": float(rmse.std(ddof=1) * height) if len(rmse) > 1 else None},
+            "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1_score(tp, fp, fn)}}}
 
 
 #: The 28 MODD2 sequences in the toolkit's order (get_seq_details.m): seqNN is the 1-based index.
@@ -299,8 +311,11 @@ def read_annotation(path) -> tuple[np.ndarray, np.ndarray]:
         obstacles = np.asarray(annotations.get("obstacles", []), float).reshape(-1, 4)
     except (OSError, ValueError, KeyError, TypeError, IndexError, MatReadError) as e:  # scipy versions differ
         raise EvaluationError(f"{path}: not a MODD2 annotation file ({type(e).__name__}: {e})") from None
-    if len(edge) < 2:
-        raise EvaluationError(f"{path}: the sea edge has {len(edge)} vertices; at least 2 are needed")
+    if len(clean_sea_edge(edge)) < 2:
+        raise EvaluationError(f"{path}: the sea edge has {len(clean_sea_edge(edge))} finite vertices; "
+                              "at least 2 are needed")
+    if not np.isfinite(obstacles).all():
+        raise EvaluationError(f"{path}: annotations.obstacles holds values that are not finite numbers")
     return edge, obstacles
 
 
@@ -321,19 +336,20 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
     """Score ``predictions/seqNN[/method]/%08dL_pred.png`` against MODD2 ``annotationsV2`` (or ``_rectified``)."""
     from pathlib import Path
 
-    from .common import EvaluationError, check_missing, group_by, run_frames
+    from ..files import inside
+    from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
     from .predictions import set_palette
 
     root, predictions = Path(dataset), Path(predictions)
     annotations = root / ("annotationsV2_rectified" if rectified else "annotationsV2")
     if not annotations.is_dir():
-        raise EvaluationError(f"{root}: not a MODD2 folder (no {annotations.name}/)")
+        raise not_a_dataset(root, "modd2", f"{annotations.name}/")
     tasks, absent = [], []
     for number, sequence in enumerate(SEQUENCES, start=1):
         truth = annotations / sequence / "ground_truth"
         if not truth.is_dir():
             continue
-        folder = predictions / f"seq{number:02d}" / (method or "")
+        folder = inside(predictions, f"seq{number:02d}/{method}", "method") if method else predictions / f"seq{number:02d}"
         boat = root / "USV_parts_masks" / f"{sequence.split('-')[0]}_L.png"
         for mat in sorted(truth.glob("*.mat")):
             prediction = folder / f"{mat.stem}_pred.png"

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..geometry import danger_zone_mask
 from ..masks import column_starts, components, morph, morph_starts, polygon_mask
+from .common import EvaluationError, f1_score, ratio
 
 MIN_OVERLAP = 0.5
 AREA_THRESHOLD = 25
@@ -37,7 +38,7 @@ class FrameResult:
 
     sequence: str
     name: str
-    edge_error: float  # mean distance (px) over the scored edge columns; 0 without an edge
+    edge_error: float | None  # mean distance (px) over the scored edge columns; None: no edge to score
     edge_hits: int
     edge_misses: int
     overshoot_px: int
@@ -62,16 +63,33 @@ def _erase_boxes(arrays, boxes) -> None:
             a[r0:r1, c0:c1] = 0
 
 
-def prepare_annotations(frame: dict) -> dict:
-    """Boxes [x, y, w, h] -> rounded [x1, y1, x2, y2]; edge vertices rounded (still 1-based)."""
+def prepare_annotations(frame: dict, size: tuple[int, int] | None = None) -> dict:
+    """Boxes [x, y, w, h] -> rounded [x1, y1, x2, y2]; edge vertices rounded (still 1-based).
+
+    A box that is not 4 finite numbers >= 0, or an edge that is not finite, is an
+    EvaluationError; so is, given the frame's ``size`` (W, H), one that reaches more than a
+    frame's width or height beyond its borders (no annotation does: it is a wrong file)."""
+    w, h = size or (math.inf, math.inf)
     obstacles = []
     for o in frame.get("obstacles", []):
-        box = np.round(np.asarray(o["bbox"], float)).astype(int)
+        box = np.asarray(o["bbox"], float).reshape(-1)
+        if (box.size != 4 or not np.isfinite(box).all() or (box < 0).any() or not np.isfinite(o["area"])
+                or box[0] + box[2] > 2 * w or box[1] + box[3] > 2 * h):
+            raise EvaluationError(f"obstacle {o.get('id')}: bbox {o['bbox']} and area {o['area']} must be "
+                                  "finite, the box [x, y, w, h] on the image")
+        box = np.round(box).astype(int)
         box[2] += box[0]
         box[3] += box[1]
         obstacles.append({**o, "bbox": box})
-    edges = [{"x_axis": np.round(np.asarray(e["x_axis"], float)), "y_axis": np.round(np.asarray(e["y_axis"], float))}
+    edges = [{"x_axis": np.asarray(e["x_axis"], float), "y_axis": np.asarray(e["y_axis"], float)}
              for e in frame.get("water_edges", [])]
+    for e in edges:
+        x, y = e["x_axis"], e["y_axis"]
+        if not (x.shape == y.shape and x.ndim == 1 and np.isfinite(x).all() and np.isfinite(y).all()
+                and (np.abs(x - w / 2) <= 1.5 * w).all() and (np.abs(y - h / 2) <= 1.5 * h).all()):
+            raise EvaluationError("a water edge's x_axis and y_axis must be finite numbers, as many of each, "
+                                  "on the image")
+        e["x_axis"], e["y_axis"] = np.round(x), np.round(y)
     return {**frame, "obstacles": obstacles, "water_edges": edges}
 
 
@@ -129,7 +147,7 @@ def _first_rows(mask, rows, cols, h):
 class WaterEdge:
     """The water-edge stage of one frame: its scores and what the FP stage needs."""
 
-    error: float  # mean distance (px) over the scored edge columns; 0 without an edge
+    error: float | None  # mean distance (px) over the scored edge columns; None: no edge to score
     hits: int
     misses: int
     overshoot_px: int
@@ -223,7 +241,7 @@ def evaluate_water_edge(gt: dict, obstacle: np.ndarray, labels: np.ndarray, firs
                 misses += int(miss.sum())
                 hits += int((~miss).sum())
     errors = np.concatenate(errors) if errors else np.zeros(0)
-    return WaterEdge(float(np.mean(errors)) if errors.size else 0.0, hits, misses, overshoot_px,
+    return WaterEdge(float(np.mean(errors)) if errors.size else None, hits, misses, overshoot_px,
                      int((undershoot[2] - undershoot[1]).sum()), undershoot, land_orig, ignore_top)
 
 
@@ -337,7 +355,11 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     """Score one frame.  ``prediction``: class ids at the image size; ``roll``/``pitch``:
     IMU angles with the mounting offsets already subtracted; ``horizon``: the 0/1 IMU mask."""
     h, w = prediction.shape
-    gt = prepare_annotations(gt_frame)
+    for what, mask in (("horizon", horizon), ("ignore mask", ignore_mask)):
+        if mask is not None and mask.shape != (h, w):
+            raise EvaluationError(f"{'/'.join(filter(None, (sequence, name))) or 'frame'}: the {what} is {mask.shape[1]}x{mask.shape[0]} but the "
+                                  f"prediction {w}x{h}; both must be at the frame's size")
+    gt = prepare_annotations(gt_frame, (w, h))
     danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=1.0, range_m=15.0)
     horizon = horizon.astype(np.uint8)  # a copy: its first column changes below
     obstacle = (prediction == 0).view(np.uint8)
@@ -356,10 +378,11 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
     fps = fps_d = 0
     fp_boxes = []
     if exhaustive:
-        horizon[:, 0] = horizon[:, 1]
-        if start is not None:
-            start = start.copy()
-            start[0] = start[1]
+        if w > 1:  # the toolkit's copy of column 1 into column 0; a frame 1 px wide has only column 0
+            horizon[:, 0] = horizon[:, 1]
+            if start is not None:
+                start = start.copy()
+                start[0] = start[1]
         eroded = _horizon_morph(horizon, 101, "erode", start)
         gt_above = np.zeros((h, w), np.uint8)
         for g in tp + fn:
@@ -374,27 +397,29 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
 
 def summarise(frames: list[FrameResult]) -> dict:
     """The toolkit's totals: edge error (ceil of the mean per-frame error), robustness,
-    over/undershoot shares, TP/FP/FN and F1 overall and inside the danger zone."""
-    def f1(tp, fp, fn):
-        return 2 * tp / (2 * tp + fp + fn) if (2 * tp + fp + fn) else 1.0
+    over/undershoot shares, TP/FP/FN and F1 overall and inside the danger zone.
 
+    The toolkit averages the edge error over every frame, a frame without an annotated edge
+    counting 0; with no edge in any of ``frames`` the error is None, as are robustness and
+    the shares without anything to divide, and F1 with TP + FP + FN = 0."""
     over = sum(f.overshoot_px for f in frames)
     under = sum(f.undershoot_px for f in frames)
     hits = sum(f.edge_hits for f in frames)
     misses = sum(f.edge_misses for f in frames)
     totals = {k: sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn", "tp_danger", "fp_danger", "fn_danger")}
-    mean_error = float(np.mean([f.edge_error for f in frames])) if frames else 0.0
+    errors = [f.edge_error for f in frames]
+    mean_error = (float(np.mean([0.0 if e is None else e for e in errors]))
+                  if any(e is not None for e in errors) else None)
     return {
         "protocol": "mods",
         "frames": len(frames),
-        "water_edge": {"error_px": float(np.ceil(mean_error)), "mean_error_px": mean_error,
-                       "robustness": hits / (hits + misses) if hits + misses else 1.0,
-                       "overshoot": over / (over + under) if over + under else 0.0,
-                       "undershoot": under / (over + under) if over + under else 0.0},
+        "water_edge": {"error_px": None if mean_error is None else float(np.ceil(mean_error)),
+                       "mean_error_px": mean_error, "robustness": ratio(hits, hits + misses),
+                       "overshoot": ratio(over, over + under), "undershoot": ratio(under, over + under)},
         "obstacles": {
             "overall": {"tp": totals["tp"], "fp": totals["fp"], "fn": totals["fn"],
-                        "f1": f1(totals["tp"], totals["fp"], totals["fn"])},
+                        "f1": f1_score(totals["tp"], totals["fp"], totals["fn"])},
             "danger_zone": {"tp": totals["tp_danger"], "fp": totals["fp_danger"], "fn": totals["fn_danger"],
-                            "f1": f1(totals["tp_danger"], totals["fp_danger"], totals["fn_danger"])},
+                            "f1": f1_score(totals["tp_danger"], totals["fp_danger"], totals["fn_danger"])},
         },
     }
