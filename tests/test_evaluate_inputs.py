@@ -309,3 +309,19 @@ def test_missing_horizon_masks_and_an_ignore_mask_of_another_size_are_named(tmp_
     shutil.rmtree(dataset / "sequences" / FIRST / "imus")
     result = evaluate("--dataset", dataset, "--predictions", predictions, "--out", tmp_path / "o")
     assert result.exit_code == 2 and "6 horizon masks (imus/) of the frames to score are missing" in result.stderr
+
+
+def test_a_rerun_replaces_the_earlier_evaluation_and_keeps_what_others_wrote(tmp_path):
+    dataset, predictions = mods_copy(tmp_path)
+    out = tmp_path / "eval"
+    assert evaluate("--dataset", dataset, "--predictions", predictions, "--out", out).exit_code == 0
+    assert (out / "sequences.csv").is_file()
+    lars = evaluate("--protocol", "lars", "--dataset", CASE / "lars", "--predictions", CASE / "lars_predictions",
+                    "--out", out)
+    assert lars.exit_code == 0, lars.output
+    assert not (out / "sequences.csv").exists()  # the MODS run's table is not left beside LaRS scores
+    assert json.loads((out / "summary.json").read_text())["protocol"] == "lars"
+    (out / "notes.txt").write_text("mine")
+    refused = evaluate("--dataset", dataset, "--predictions", predictions, "--out", out)
+    assert refused.exit_code == 2 and "notes.txt" in refused.stderr
+    assert json.loads((out / "summary.json").read_text())["protocol"] == "lars"  # nothing was touched

@@ -266,7 +266,8 @@ def evaluate(
                                  "LaRS: a split folder (image_list.txt)"),
     predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; MODD2: seqNN/[METHOD/]<frame>_pred.png; "
                                      "LaRS: <frame>.png (colour or labels)"),
-    out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go"),
+    out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go (an earlier "
+                             "evaluation's files there are replaced)"),
     palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
     offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
     mapping: Optional[Path] = typer.Option(None, help="sequence mapping file, '<folder> seqNN' lines (default: "
@@ -290,6 +291,7 @@ def evaluate(
     from .evaluation.predictions import PALETTES
     from .evaluation.report import table, write_report
     from .imageio import ImageError
+    from .outputs import OutputFolder
 
     if protocol not in ("mods", "modd2", "lars"):
         _fail(ValueError(f"--protocol {protocol!r}: choose mods, modd2 or lars"))
@@ -302,7 +304,7 @@ def evaluate(
     fix = "corrected" if corrected else "toolkit"
     missing = "skip" if skip_missing else "error"
     try:
-        with Progress(transient=True) as bar:
+        with OutputFolder(out, "evaluate", overwrite=True), Progress(transient=True) as bar:
             task = bar.add_task(f"evaluating ({protocol})", total=None)
             tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
             if protocol == "mods":
@@ -315,9 +317,9 @@ def evaluate(
             else:
                 summary, results = evaluate_lars(dataset, predictions, "lars" if palette == "auto" else palette,
                                                  missing=missing, workers=workers, progress=tick)
+            paths = write_report(summary, frame_rows(results), out)
     except (EvaluationError, ImageError, FileNotFoundError, ValueError) as e:
         _fail(e)
-    paths = write_report(summary, frame_rows(results), out)
     typer.echo(table(summary))
     if summary.get("missing_predictions"):
         typer.echo(f"{summary['missing_predictions']} frames had no prediction and were not scored")

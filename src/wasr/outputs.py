@@ -10,7 +10,8 @@ is refused instead of interleaving its files).  With the manifest:
 - a rerun with other settings is refused, naming what changed, unless ``overwrite``;
 - ``overwrite`` removes only the files the manifest lists; a folder that holds anything
   else (a file no wasr command wrote, or another command's output) is refused, listing
-  those entries, and nothing is deleted.
+  those entries, and nothing is deleted;
+- a run that fails before writing any file leaves no folder it created behind.
 """
 
 from __future__ import annotations
@@ -128,6 +129,7 @@ class OutputFolder:
     def __enter__(self) -> OutputFolder:
         if self.root.exists() and not self.root.is_dir():
             raise InputError(f"{self.root}: is a file, not a folder; --out names the folder to write into")
+        self._created = not self.root.exists()
         self.root.mkdir(parents=True, exist_ok=True)
         self._take_lock()
         try:
@@ -158,6 +160,16 @@ class OutputFolder:
 
     def __exit__(self, kind, error, traceback) -> None:
         try:
-            self.record(complete=kind is None)
+            if kind is not None and self._created and not self._files():
+                self._discard()  # a run that failed before writing anything leaves no folder behind
+            else:
+                self.record(complete=kind is None)
         finally:
             self._release()
+
+    def _discard(self) -> None:
+        (self.root / MANIFEST).unlink(missing_ok=True)
+        (self.root / LOCK).unlink(missing_ok=True)
+        self._prune()
+        if not any(self.root.iterdir()):
+            self.root.rmdir()

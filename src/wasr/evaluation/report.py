@@ -27,6 +27,7 @@ def write_report(summary: dict, frames: list[dict], out) -> dict[str, Path]:
     write_bytes_atomic(paths["summary"], json.dumps(summary, indent=1).encode())
     write_bytes_atomic(paths["frames"], _csv(frames))
     if not summary.get("sequences"):
+        (out / "sequences.csv").unlink(missing_ok=True)  # an earlier evaluation's, stale now
         return paths
     paths["sequences"] = out / "sequences.csv"
     rows = [{"sequence": name, **_flatten(figures)} for name, figures in summary["sequences"].items()]
