@@ -5,7 +5,6 @@ import csv
 import json
 import math
 import re
-from pathlib import Path
 
 import pytest
 import torch
@@ -23,7 +22,6 @@ from wasr.models.segnet import VGGEncoder, unpool
 from wasr.training.config import load_config
 from wasr.training.module import WaSRTraining, parameter_groups
 
-CONFIGS = Path(__file__).parents[1] / "configs"
 PAPER = ["deeplabv2", "deeplabv3", "deeplabv3plus", "pspnet", "bisenet", "segnet"]
 # The same classes with ResNet-18 encoders where the paper's is ResNet-101 (BiSeNet's is ResNet-18
 # already; SegNet's VGG16 has no lighter form): what the pipeline tests run on two CPUs.
@@ -59,7 +57,7 @@ def test_the_paper_networks_keep_the_output_contract(name):
         assert out["aux"].shape == (2, aux[0], 384 // aux[1], 512 // aux[1])
     assert not model.config.imu and model.config.encoder == ("vgg16_bn" if name == "segnet" else
                                                               "resnet18" if name == "bisenet" else "resnet101")
-    assert load_config(CONFIGS / f"{name}.yaml")["model"]["name"] == name
+    assert load_config(name)["model"]["name"] == name  # the shipped recipe of the same name
 
 
 def test_deeplabv3_is_torchvisions_network():
@@ -131,7 +129,7 @@ def test_parameter_groups_split_at_the_backbone():
 
 
 def test_segnet_refuses_the_separation_loss_and_bad_sizes():
-    config = load_config(CONFIGS / "segnet.yaml", ["model.backbone_weights=null", "loss.separation_weight=0.01"])
+    config = load_config("segnet", ["model.backbone_weights=null", "loss.separation_weight=0.01"])
     with pytest.raises(ValueError, match="segnet hands on no encoder features for the separation loss: "
                                          "set loss.separation_weight: 0"):
         WaSRTraining(config)
@@ -189,7 +187,7 @@ def data(tmp_path_factory):
 def test_each_baseline_trains_exports_predicts_and_is_evaluated(name, data, tmp_path):
     """Batch size 1: global pooling then batch norm (ASPP image pooling, the 1x1 pyramid bin, ARMs) trains."""
     mastr, mods = data
-    recipe = CONFIGS / f"{name.removesuffix('_resnet18')}.yaml"
+    recipe = name.removesuffix("_resnet18")
     run = tmp_path / "run"
     cli("train", "--config", recipe, f"model.name={name}", "model.backbone_weights=null",
         f"data.train.root={mastr}", "data.val.root=null", "data.size=[64,64]", "data.batch_size=1",

@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ import wasr
 from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
 
-CONFIG = Path(__file__).parents[1] / "configs" / "cpu_smoke.yaml"
+CONFIG = "cpu_smoke"  # the recipe shipped with wasr
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +25,7 @@ def synth(tmp_path_factory):
 
 
 def command(synth, out, *extra):
-    return [sys.executable, "-m", "wasr", "train", "--config", str(CONFIG), f"data.train.root={synth}",
+    return [sys.executable, "-m", "wasr", "train", "--config", CONFIG, f"data.train.root={synth}",
             f"data.val.root={synth}", f"output={out}", "trainer.progress=false", "trainer.epochs=2",
             "trainer.checkpoint_every_steps=1", *extra]
 

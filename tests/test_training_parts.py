@@ -80,7 +80,7 @@ def test_augmentation_is_a_function_of_its_generator(sample):
 def test_training_set_gives_normalised_tensors_at_the_working_size(tmp_path):
     root = write_mastr(generate_scenes(1, 3, (160, 120)), tmp_path / "m")
     data = TrainingSet(MaSTr1325(root, imu=True), (128, 96), None, 0, imu=True)
-    item = data[(0, 1)]
+    item = data[(0, 0, 1)]
     assert item["image"].shape == (3, 96, 128) and item["image"].dtype == torch.float32
     assert item["labels"].shape == (96, 128) and item["labels"].dtype == torch.int64
     assert item["imu"].shape == (96, 128) and abs(float(item["image"].mean())) < 3
@@ -102,13 +102,13 @@ def test_resumable_sampler_order_skip_and_ranks():
     sampler = ResumableSampler(10, seed=3)
     sampler.set_epoch(2)
     full = list(sampler)
-    assert len(full) == 10 and {e for e, _ in full} == {2} and sorted(i for _, i in full) == list(range(10))
+    assert len(full) == 10 and {(e, r) for e, r, _ in full} == {(2, 0)} and sorted(i for *_, i in full) == list(range(10))
     sampler.skip = 4
     assert list(sampler) == full[4:]
     sampler.set_epoch(3)
     assert sampler.skip == 0 and list(sampler) != full
     ranks = [list(ResumableSampler(10, 3, rank=r, world=2)) for r in (0, 1)]
-    assert len(ranks[0]) == len(ranks[1]) == 5 and not {i for _, i in ranks[0]} & {i for _, i in ranks[1]}
+    assert len(ranks[0]) == len(ranks[1]) == 5 and not {i for *_, i in ranks[0]} & {i for *_, i in ranks[1]}
 
 
 def test_parameter_groups_follow_the_published_recipe():
@@ -154,11 +154,10 @@ def test_published_dataset_yaml_and_plain_folders_load(tmp_path):
     assert data.names == ["0005"] and data[0]["imu"].shape == (48, 64)
     folder = ImageFolder(root / "images", root / "masks", root / "imus")
     assert len(folder) == 5 and folder[2]["labels"].shape == (48, 64)
-    config = load_config(None, [f"data.train.image_dir={root / 'images'}"])
     entry = {"format": "folder", "image_dir": str(root / "images"), "mask_dir": str(root / "masks")}
-    assert len(open_dataset(config, entry, imu=False)) == 5
+    assert len(open_dataset(entry, imu=False)) == 5
     (root / "masks" / "0003m.png").unlink()
     with pytest.raises(FileNotFoundError, match=r"0003.jpg: no label mask \(looked for .*0003m.png and .*0003.png\)"):
         folder[2]
     with pytest.raises(DatasetError, match="data format 'coco'"):
-        open_dataset(config, {"format": "coco"}, imu=False)
+        open_dataset({"format": "coco"}, imu=False)

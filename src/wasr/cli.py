@@ -237,19 +237,26 @@ def synth_sheet(
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def train(
     ctx: typer.Context,
-    config: Optional[Path] = typer.Option(None, help="YAML recipe (see configs/); settings not in it keep defaults"),
+    config: Optional[str] = typer.Option(None, help="a recipe shipped with wasr (wasr_pytorch, wasr_paper, "
+                                         "cpu_smoke, deeplabv3, ...) or a YAML file; unset settings keep defaults"),
     resume: bool = typer.Option(False, help="continue the run in the config's output folder from its last checkpoint"),
+    print_config: bool = typer.Option(False, "--print-config", help="print the merged config and the planned "
+                                      "budget (samples, optimizer steps, rates) and stop"),
 ) -> None:
     """Train WaSR or a baseline; extra arguments override settings: optim.lr=1e-5 trainer.devices=2."""
-    from .data.datasets import DatasetError
     from .training.config import load_config
-    from .training.trainer import train as run_training
+    from .training.trainer import train as run_training, training_plan
 
-    try:
-        settings = load_config(config, ctx.args)
-        result = run_training(settings, resume=resume)
-    except (ValueError, FileNotFoundError, FileExistsError, ConnectionError, DatasetError) as e:
-        _fail(e)
+    settings = load_config(config, ctx.args)
+    if print_config:
+        import yaml
+
+        typer.echo(yaml.safe_dump(settings, sort_keys=False).rstrip())
+        typer.echo("# plan")
+        for line in training_plan(settings).lines():
+            typer.echo(f"# {line}")
+        return
+    result = run_training(settings, resume=resume)
     if result.final_weights:
         typer.echo(f"final weights   {result.final_weights}")
     if result.best_weights:

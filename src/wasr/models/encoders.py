@@ -12,17 +12,29 @@ import torchvision
 from torch import nn
 from torchvision.models.resnet import BasicBlock
 
+from ..errors import InputError
+
 RESNETS = ("resnet18", "resnet34", "resnet50", "resnet101")
 
-# torchvision's ImageNet weights each backbone starts from. V1 is what
-# ``pretrained=True`` gave when the published WaSR was trained.
-IMAGENET_WEIGHTS = {
-    "resnet18": "ResNet18_Weights.IMAGENET1K_V1",
-    "resnet34": "ResNet34_Weights.IMAGENET1K_V1",
-    "resnet50": "ResNet50_Weights.IMAGENET1K_V1",
-    "resnet101": "ResNet101_Weights.IMAGENET1K_V1",
-    "vgg16_bn": "VGG16_BN_Weights.IMAGENET1K_V1",  # SegNet's encoder
+#: torchvision's weights an encoder can start from (``backbone_weights``), by source and encoder.
+#: ImageNet V1 is what ``pretrained=True`` gave when the published WaSR was trained.  COCO is
+#: the backbone of torchvision's DeepLabV3 trained on COCO with the 20 VOC classes: what the
+#: published PyTorch WaSR's ``pretrained=True`` loads over the ImageNet ResNet-101
+#: (``deeplabv3_resnet101_coco-586e9e4e.pth``, its ``backbone.*`` keys).
+PRETRAINED = {
+    "imagenet": {
+        "resnet18": "ResNet18_Weights.IMAGENET1K_V1",
+        "resnet34": "ResNet34_Weights.IMAGENET1K_V1",
+        "resnet50": "ResNet50_Weights.IMAGENET1K_V1",
+        "resnet101": "ResNet101_Weights.IMAGENET1K_V1",
+        "vgg16_bn": "VGG16_BN_Weights.IMAGENET1K_V1",  # SegNet's encoder
+    },
+    "coco": {
+        "resnet50": "DeepLabV3_ResNet50_Weights.COCO_WITH_VOC_LABELS_V1",
+        "resnet101": "DeepLabV3_ResNet101_Weights.COCO_WITH_VOC_LABELS_V1",
+    },
 }
+_SOURCE_NAMES = {"imagenet": "ImageNet", "coco": "COCO (DeepLabV3)"}
 
 _STAGES = ("conv1", "bn1", "relu", "maxpool", "layer1", "layer2", "layer3", "layer4")
 
@@ -42,20 +54,40 @@ def _dilate_basic_stage(stage: nn.Sequential, previous: int, dilation: int) -> N
             block.downsample[0].stride = (1, 1)
 
 
-def imagenet_state_dict(arch: str) -> dict[str, torch.Tensor]:
-    """torchvision's ImageNet weights of ``arch``: downloaded once, hash-checked, loaded safely.
+def pretrained_weights(arch: str, source: str, model: str | None = None) -> str:
+    """The name of torchvision's ``source`` weights ("imagenet" or "coco") for encoder ``arch``.
+
+    Raises :class:`InputError` when torchvision has none (COCO exists for ResNet-50 and -101 only).
+    """
+    names = PRETRAINED[source]
+    if arch not in names:
+        whose = f"{model}'s encoder is {arch}" if model else f"the encoder is {arch}"
+        instead = ", ".join([s for s in PRETRAINED if arch in PRETRAINED[s]] + ["a local file"])
+        raise InputError(f"model.backbone_weights: torchvision has {_SOURCE_NAMES[source]} weights for the "
+                         f"{', '.join(names)} encoders only, and {whose}; use {instead} or null")
+    return names[arch]
+
+
+def pretrained_state_dict(arch: str, source: str = "imagenet") -> dict[str, torch.Tensor]:
+    """torchvision's ``source`` weights for encoder ``arch``: downloaded once, hash-checked, loaded safely.
 
     torchvision's builders would unpickle the file fully; here it is read with
     ``weights_only=True``. The file is cached under ``$TORCH_HOME/hub/checkpoints``.
+    ImageNet gives the whole classifier network's state; COCO gives the DeepLabV3
+    backbone's keys without their ``backbone.`` prefix (the encoder's own names).
     """
-    weights = torchvision.models.get_weight(IMAGENET_WEIGHTS[arch])
+    weights = torchvision.models.get_weight(pretrained_weights(arch, source))
     try:
-        return weights.get_state_dict(progress=True, check_hash=True, weights_only=True)
+        state = weights.get_state_dict(progress=True, check_hash=True, weights_only=True)
     except OSError as e:  # URLError and socket errors are OSErrors
         raise ConnectionError(
-            f"could not download torchvision's ImageNet weights for {arch} ({weights.url}: {e}). "
-            "Give backbone_weights a local file (a torchvision ResNet state dict; in a training "
-            "config: model.backbone_weights: PATH) or None to start from random weights.") from None
+            f"could not download torchvision's {_SOURCE_NAMES[source]} weights for {arch} ({weights.url}: {e}). "
+            "Give backbone_weights a local file (a torchvision ResNet state dict, or a DeepLabV3 one with "
+            "backbone.* keys; in a training config: model.backbone_weights: PATH) or None to start from "
+            "random weights.") from None
+    if source == "coco":
+        state = {k.removeprefix("backbone."): v for k, v in state.items() if k.startswith("backbone.")}
+    return state
 
 
 OUTPUT_STRIDES = (8, 16, 32)
@@ -78,7 +110,7 @@ def _torchvision_resnet(arch: str, imagenet: bool, output_stride: int = 8) -> nn
     else:
         net = builder(weights=None, replace_stride_with_dilation=dilate)
     if imagenet:
-        net.load_state_dict(imagenet_state_dict(arch))
+        net.load_state_dict(pretrained_state_dict(arch))
     return net
 
 

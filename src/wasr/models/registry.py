@@ -13,6 +13,7 @@ from torch import nn
 
 from .checkpoints import CheckpointError, layout_problems, load_strict, read_state_dict
 from .config import ModelConfig
+from .encoders import PRETRAINED, pretrained_state_dict, pretrained_weights
 
 Builder = Callable[[ModelConfig, bool], nn.Module]  # (config, imagenet backbone) -> model
 _REGISTRY: dict[str, tuple[ModelConfig, Builder]] = {}
@@ -89,15 +90,22 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
 
     ``weights``: a published ``.pth``, a Lightning checkpoint of this project, or a
     ``.safetensors`` file from :func:`wasr.save_weights`; loading is strict.
-    ``backbone_weights``: ``"imagenet"`` (torchvision's weights API) or a local file.
+    ``backbone_weights``: ``"imagenet"`` or ``"coco"`` (torchvision's weights API: the
+    ImageNet classifier, or the backbone of DeepLabV3 trained on COCO, as the published
+    recipe starts), or a local file (a torchvision ResNet/VGG or a DeepLabV3 state dict).
     The model is returned in train mode, as PyTorch builds it; call ``.eval()`` to predict.
     """
     config = get_config(name)
     if weights is not None and backbone_weights is not None:
         raise ValueError("give weights (a whole checkpoint) or backbone_weights, not both")
-    imagenet = backbone_weights == "imagenet"
-    model = _REGISTRY[name][1](config, imagenet)
-    if backbone_weights is not None and not imagenet:
+    coco = backbone_weights == "coco"
+    if coco:
+        pretrained_weights(config.encoder, "coco", name)  # refused before anything is built
+    model = _REGISTRY[name][1](config, backbone_weights == "imagenet")
+    if coco:
+        load_strict(model.backbone, pretrained_state_dict(config.encoder, "coco"),
+                    PRETRAINED["coco"][config.encoder], f"the {config.encoder} encoder")
+    elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
         load_weights(model, weights)

@@ -18,7 +18,7 @@ from torchvision.models.vgg import cfgs, make_layers
 
 from .baseline import Baseline, conv_bn_relu, register_baseline
 from .config import ModelConfig
-from .encoders import imagenet_state_dict
+from .encoders import pretrained_state_dict
 
 # (in, out) channels of the decoder's convolutions, deepest stage first
 DECODER = (((512, 512), (512, 512), (512, 512)), ((512, 512), (512, 512), (512, 256)),
@@ -56,7 +56,7 @@ class VGGEncoder(nn.Module):
                 nn.init.kaiming_normal_(layer.weight, mode="fan_out", nonlinearity="relu")
                 nn.init.zeros_(layer.bias)
         if imagenet:
-            state = imagenet_state_dict(self.arch)
+            state = pretrained_state_dict(self.arch)
             self.load_state_dict({k: v for k, v in state.items() if k.startswith("features.")})
 
     def forward(self, x: torch.Tensor) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import lightning as L
 import numpy as np
@@ -11,7 +12,6 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from ..data.datasets import LaRS, DatasetError, ImageFolder, MaSTr1325, validate
 from .augment import Augment, Sample, resize
-from .config import resolve
 
 log = logging.getLogger(__name__)
 
@@ -19,20 +19,24 @@ MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 STD = np.array([0.229, 0.224, 0.225], np.float32)
 
 
-def open_dataset(config: dict, entry: dict, imu: bool):
-    """A dataset from a ``data.train``/``data.val`` entry: format mastr, lars or folder."""
+def _path(value) -> Path | None:
+    """A path setting (relative ones were joined onto a config file's folder, else the working directory)."""
+    return None if value is None else Path(value).expanduser()
+
+
+def open_dataset(entry: dict, imu: bool):
+    """A dataset from a checked ``data.train``/``data.val`` entry: format mastr, lars or folder."""
     kind = entry.get("format", "mastr")
     if kind == "mastr":
-        root = resolve(config, entry.get("root"))
+        root = _path(entry.get("root"))
         if root is None:
             raise DatasetError("data: give root (a MaSTr1325 folder or its dataset YAML)")
         return MaSTr1325(root, entry.get("split"), imu=imu)
     if kind == "lars":
-        return LaRS(resolve(config, entry.get("root")))
+        return LaRS(_path(entry.get("root")))
     if kind == "folder":
-        return ImageFolder(resolve(config, entry.get("image_dir")), resolve(config, entry.get("mask_dir")),
-                           resolve(config, entry.get("imu_dir")) if imu else None,
-                           entry.get("mask_suffix", "m"))
+        return ImageFolder(_path(entry.get("image_dir")), _path(entry.get("mask_dir")),
+                           _path(entry.get("imu_dir")) if imu else None, entry.get("mask_suffix", "m"))
     raise DatasetError(f"data format {kind!r}: choose mastr, lars or folder")
 
 
@@ -52,7 +56,11 @@ def checked(dataset, skip_bad: bool, what: str):
 
 
 class TrainingSet(Dataset):
-    """Items as tensors at the working size; indices are (epoch, index) pairs from the sampler."""
+    """Items as tensors at the working size, keyed by the sampler's (epoch, round, index).
+
+    The augmentation of an item is drawn from (seed, epoch, round, index): the same however
+    many workers or ranks load it, and different each time an epoch draws it again.
+    """
 
     def __init__(self, dataset, size, augment: Augment | None, seed: int, imu: bool):
         self.dataset, self.size, self.augment, self.seed, self.imu = dataset, tuple(size), augment, seed, imu
@@ -64,11 +72,11 @@ class TrainingSet(Dataset):
         return self.dataset[int(rng.integers(len(self.dataset)))]["image"]
 
     def __getitem__(self, key) -> dict:
-        epoch, index = key if isinstance(key, tuple) else (0, key)
+        epoch, round_, index = key if isinstance(key, tuple) else (0, 0, key)
         item = self.dataset[index]
         sample = resize(Sample(item["image"], item["labels"], item["imu"] if self.imu else None), self.size)
         if self.augment is not None:
-            sample = self.augment(sample, np.random.default_rng([self.seed, epoch, index]), self._donor)
+            sample = self.augment(sample, np.random.default_rng([self.seed, epoch, round_, index]), self._donor)
         image = (sample.image.astype(np.float32) / 255 - MEAN) / STD
         out = {"image": torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))),
                "labels": torch.from_numpy(sample.labels.astype(np.int64))}
@@ -78,14 +86,19 @@ class TrainingSet(Dataset):
 
 
 class ResumableSampler(Sampler):
-    """Shuffled (epoch, index) pairs, the order a function of (seed, epoch), split across ranks.
+    """(epoch, round, index) keys in an order that is a function of (seed, epoch), split across ranks.
 
-    ``skip`` drops the first samples of this rank's epoch: after a mid-epoch resume the run
+    An epoch is ``samples`` draws (default: the dataset's length): whole shuffled passes
+    over the dataset (round 0, 1, ...), each a permutation keyed by (seed, epoch, round),
+    the last one cut short, so that every item is drawn as evenly as possible.  ``skip``
+    drops the first samples of this rank's epoch: after a mid-epoch resume the run
     continues with exactly the samples it had not seen.
     """
 
-    def __init__(self, length: int, seed: int, shuffle: bool = True, rank: int = 0, world: int = 1):
+    def __init__(self, length: int, seed: int, shuffle: bool = True, rank: int = 0, world: int = 1,
+                 samples: int | None = None):
         self.length, self.seed, self.shuffle, self.rank, self.world = length, seed, shuffle, rank, world
+        self.samples = length if samples is None else samples
         self.epoch, self.skip = 0, 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -93,19 +106,20 @@ class ResumableSampler(Sampler):
             self.skip = 0
         self.epoch = epoch
 
-    def _indices(self) -> np.ndarray:
-        order = (np.random.default_rng([self.seed, self.epoch]).permutation(self.length) if self.shuffle
-                 else np.arange(self.length))
-        per_rank = -(-self.length // self.world)
-        order = np.resize(order, per_rank * self.world)  # pad by repeating, as DistributedSampler does
-        return order[self.rank::self.world]
+    def _keys(self) -> np.ndarray:
+        rounds = -(-self.samples // self.length)
+        order = [np.random.default_rng([self.seed, self.epoch, r]).permutation(self.length) if self.shuffle
+                 else np.arange(self.length) for r in range(rounds)]
+        keys = np.stack([np.repeat(np.arange(rounds), self.length), np.concatenate(order)], 1)[:self.samples]
+        per_rank = len(self)
+        keys = np.resize(keys, (per_rank * self.world, 2))  # pad by repeating, as DistributedSampler does
+        return keys[self.rank::self.world]
 
     def __iter__(self):
-        indices = self._indices()[self.skip:]
-        return iter([(self.epoch, int(i)) for i in indices])
+        return iter([(self.epoch, int(r), int(i)) for r, i in self._keys()[self.skip:]])
 
     def __len__(self) -> int:
-        return -(-self.length // self.world)
+        return -(-self.samples // self.world)
 
 
 class ResumableLoader(DataLoader):
@@ -141,8 +155,8 @@ class WaSRData(L.LightningDataModule):
 
     def train_dataloader(self):
         d = self.config["data"]
-        sampler = ResumableSampler(len(self.train_set), self.config["seed"], True,
-                                   self.trainer.global_rank, self.trainer.world_size)
+        sampler = ResumableSampler(len(self.train_set), self.config["seed"], True, self.trainer.global_rank,
+                                   self.trainer.world_size, d["samples_per_epoch"])
         return ResumableLoader(self.train_set, sampler, self.progress, batch_size=d["batch_size"],
                                num_workers=d["workers"], drop_last=len(sampler) > d["batch_size"])
 

@@ -71,8 +71,19 @@ def separation_loss(features: torch.Tensor, labels: torch.Tensor, epsilon: float
     return (n_obstacle * variance / (spread + epsilon)).mean()
 
 
+#: The layers whose weights the TF original's L2 term covers (its ``weights`` variables).
+CONVOLUTIONS = (torch.nn.Conv1d, torch.nn.Conv2d, torch.nn.Conv3d,
+                torch.nn.ConvTranspose1d, torch.nn.ConvTranspose2d, torch.nn.ConvTranspose3d)
+
+
+def conv_weights(model: torch.nn.Module) -> list[torch.Tensor]:
+    """The convolution kernels of ``model``: no biases, no batch-norm scales or offsets."""
+    return [m.weight for m in model.modules() if isinstance(m, CONVOLUTIONS)]
+
+
 def l2_penalty(parameters, weight: float) -> torch.Tensor:
-    """weight * sum ||w||^2 / 2 over ``parameters`` (the TF original's explicit term)."""
+    """weight * sum ||w||^2 / 2 over ``parameters`` (the TF original's explicit term, on
+    :func:`conv_weights`)."""
     total = sum(p.float().pow(2).sum() for p in parameters)
     return weight * total / 2
 

@@ -5,8 +5,12 @@ from __future__ import annotations
 import lightning as L
 import torch
 
+from torch import nn
+
+from ..errors import InputError
 from ..models import build_model, get_config
-from .losses import l2_penalty, wasr_loss
+from .losses import CONVOLUTIONS, conv_weights, l2_penalty, wasr_loss
+from .plan import poly
 
 CLASSES = ("obstacle", "water", "sky")
 
@@ -23,40 +27,56 @@ def model_name(config: dict) -> str:
     return name
 
 
+def group_rates(lr: float, decoder_mult: float, bias_mult: float) -> dict[str, float]:
+    """The base rate of each optimizer group, by name."""
+    return {"backbone": lr, "decoder_weights": lr * decoder_mult, "decoder_biases": lr * bias_mult}
+
+
 def parameter_groups(model: torch.nn.Module, lr: float, decoder_mult: float, bias_mult: float) -> list[dict]:
     """The encoder (``model.backbone``, every registered model has one) at ``lr``; the other
     weights (BN gamma too) at ``decoder_mult`` x; their biases and BN beta at ``bias_mult`` x
     (the published PyTorch recipe)."""
     encoder = {id(p) for p in model.backbone.parameters()}
-    backbone, weights, biases = [], [], []
+    members: dict[str, list] = {"backbone": [], "decoder_weights": [], "decoder_biases": []}
     for name, p in model.named_parameters():
         if not p.requires_grad:
             continue
         if id(p) in encoder:
-            backbone.append(p)
+            members["backbone"].append(p)
         elif name.endswith(".bias"):
-            biases.append(p)
+            members["decoder_biases"].append(p)
         else:
-            weights.append(p)
-    return [{"params": backbone, "lr": lr, "name": "backbone"},
-            {"params": weights, "lr": lr * decoder_mult, "name": "decoder_weights"},
-            {"params": biases, "lr": lr * bias_mult, "name": "decoder_biases"}]
+            members["decoder_weights"].append(p)
+    rates = group_rates(lr, decoder_mult, bias_mult)
+    return [{"params": members[name], "lr": rate, "name": name} for name, rate in rates.items()]
+
+
+def xavier_init(model: torch.nn.Module) -> None:
+    """The paper's start of the new layers: every convolution and linear layer outside
+    ``model.backbone`` gets Xavier-uniform weights (TF's ``xavier_initializer``) and zero biases."""
+    encoder = set(model.backbone.modules())
+    for module in model.modules():
+        if module not in encoder and isinstance(module, (*CONVOLUTIONS, nn.Linear)):
+            nn.init.xavier_uniform_(module.weight)
+            if module.bias is not None:
+                nn.init.zeros_(module.bias)
 
 
 class WaSRTraining(L.LightningModule):
-    def __init__(self, config: dict, steps_per_epoch: int = 1):
+    def __init__(self, config: dict):
         super().__init__()
         self.config = config
-        self.save_hyperparameters({"config": config, "steps_per_epoch": steps_per_epoch})
+        self.save_hyperparameters({"config": config})
         self.name = model_name(config)
         m = config["model"]
         backbone = m["backbone_weights"] if not m["weights"] else None
         self.model = build_model(self.name, weights=m["weights"], backbone_weights=backbone)
+        if m["decoder_init"] == "xavier" and not m["weights"]:
+            xavier_init(self.model)
         self.imu = self.model.config.imu
         if config["loss"]["separation_weight"] and not self.model.config.aux:
-            raise ValueError(f"{self.name} hands on no encoder features for the separation loss: "
+            raise InputError(f"{self.name} hands on no encoder features for the separation loss: "
                              "set loss.separation_weight: 0")
-        self.steps_per_epoch = steps_per_epoch
         self.progress = {"batches": 0}  # shared with the ResumableLoader
         self._confusion = torch.zeros(3, 3, dtype=torch.long)
 
@@ -68,7 +88,7 @@ class WaSRTraining(L.LightningModule):
         loss = self.config["loss"]
         parts = wasr_loss(out, batch["labels"], loss["separation_weight"], loss["gamma"], loss["normalization"])
         if loss["l2"]:
-            parts["loss"] = parts["loss"] + l2_penalty(self.model.parameters(), loss["l2"])
+            parts["loss"] = parts["loss"] + l2_penalty(conv_weights(self.model), loss["l2"])
         return out, parts
 
     def on_train_batch_start(self, batch, batch_idx):
@@ -80,6 +100,8 @@ class WaSRTraining(L.LightningModule):
         self.log("train/loss", parts["loss"], prog_bar=True, batch_size=size)
         self.log("train/focal", parts["focal"], batch_size=size)
         self.log("train/separation", parts["separation"], batch_size=size)
+        for group in self.trainer.optimizers[0].param_groups:  # the rates this step applies
+            self.log(f"lr/{group['name']}", group["lr"], batch_size=size)
         return parts["loss"]
 
     def on_validation_epoch_start(self):
@@ -106,16 +128,19 @@ class WaSRTraining(L.LightningModule):
         self.log("val/miou", iou.mean(), prog_bar=True)
 
     def configure_optimizers(self):
+        """RMSprop over :func:`parameter_groups`, poly decay per epoch or per optimizer step.
+
+        The per-step total is Lightning's ``estimated_stepping_batches``: the batches of
+        this process (the world size and ``data.samples_per_epoch`` included) over gradient
+        accumulation, times the epochs, bounded by ``trainer.max_steps``.
+        """
         o = self.config["optim"]
         groups = parameter_groups(self.model, o["lr"], o["decoder_lr_mult"], o["bias_lr_mult"])
         optimizer = torch.optim.RMSprop(groups, lr=o["lr"], alpha=o["alpha"], momentum=o["momentum"],
                                         weight_decay=o["weight_decay"])
-        epochs = self.config["trainer"]["epochs"]
-        max_steps = self.config["trainer"]["max_steps"]
         per_step = o["schedule"] == "step"
-        total = (max_steps if max_steps and max_steps > 0 else epochs * self.steps_per_epoch) if per_step else epochs
+        total = int(self.trainer.estimated_stepping_batches) if per_step else self.config["trainer"]["epochs"]
         power = o["poly_power"]
-        schedule = torch.optim.lr_scheduler.LambdaLR(
-            optimizer, lambda i: max(0.0, 1 - i / max(total, 1)) ** power)
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda i: poly(i, total, power))
         return {"optimizer": optimizer,
                 "lr_scheduler": {"scheduler": schedule, "interval": "step" if per_step else "epoch"}}

@@ -16,9 +16,9 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from ..models import build_model, get_config, save_weights
 from .augment import Augment
-from .config import resolve
 from .data import TrainingSet, WaSRData, checked, open_dataset
 from .module import WaSRTraining, model_name
+from .plan import Plan, plan
 from .sync_bn import synchronise_batch_norm
 
 log = logging.getLogger(__name__)
@@ -50,13 +50,32 @@ class TrainResult:
 
 def _datasets(config: dict, imu: bool):
     d = config["data"]
-    train = checked(open_dataset(config, d["train"], imu), d["skip_bad"], "training")
+    train = checked(open_dataset(d["train"], imu), d["skip_bad"], "training")
     val = None
     if d["val"] and (d["val"].get("root") or d["val"].get("image_dir")):
-        val = checked(open_dataset(config, d["val"], imu), d["skip_bad"], "validation")
+        val = checked(open_dataset(d["val"], imu), d["skip_bad"], "validation")
     augment = Augment.from_config(config["augment"])
     return (TrainingSet(train, d["size"], augment, config["seed"], imu),
             TrainingSet(val, d["size"], None, config["seed"], imu) if val is not None else None)
+
+
+def _trainer(config: dict, **extra) -> L.Trainer:
+    """The Lightning trainer of ``config`` (``extra``: callbacks, loggers, ...)."""
+    t = config["trainer"]
+    return L.Trainer(
+        max_epochs=t["epochs"], max_steps=t["max_steps"],
+        max_time=timedelta(minutes=t["max_minutes"]) if t["max_minutes"] else None, precision=t["precision"],
+        accelerator=t["accelerator"], devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
+        accumulate_grad_batches=t["accumulate_batches"], use_distributed_sampler=False,
+        log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
+        num_sanity_val_steps=0, enable_model_summary=False, **extra)
+
+
+def training_plan(config: dict) -> Plan:
+    """What ``config`` would train on this machine (the training set is listed, not checked)."""
+    imu = get_config(model_name(config)).imu
+    trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    return plan(config, len(open_dataset(config["data"]["train"], imu)), trainer.world_size)
 
 
 def train(config: dict, resume: bool = False) -> TrainResult:
@@ -72,8 +91,7 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     imu = get_config(model_name(config)).imu
     train_set, val_set = _datasets(config, imu)
     t = config["trainer"]
-    steps_per_epoch = max(1, len(train_set) // config["data"]["batch_size"])
-    module = WaSRTraining(config, steps_per_epoch)
+    module = WaSRTraining(config)
     data = WaSRData(config, train_set, val_set, module.progress)
 
     callbacks = [ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
@@ -91,14 +109,8 @@ def train(config: dict, resume: bool = False) -> TrainResult:
         loggers.append(L.pytorch.loggers.TensorBoardLogger(output, name="tensorboard", version=""))
     except ImportError:
         pass
-    trainer = L.Trainer(
-        max_epochs=t["epochs"], max_steps=t["max_steps"],
-        max_time=timedelta(minutes=t["max_minutes"]) if t["max_minutes"] else None, precision=t["precision"], accelerator=t["accelerator"],
-        devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
-        use_distributed_sampler=False, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
-        log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
-        enable_progress_bar=t["progress"], default_root_dir=output, num_sanity_val_steps=0,
-        enable_model_summary=False)
+    trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
+                       enable_progress_bar=t["progress"], default_root_dir=output)
     if t["sync_batchnorm"] and trainer.world_size > 1:
         module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
     trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)

@@ -1,15 +1,15 @@
 # A few minutes on a laptop CPU: the light IMU model on synthetic MaSTr1325-style data.
 #   wasr synth --layout mastr --out runs/synth-mastr --frames 40
-#   wasr train --config configs/cpu_smoke.yaml
-# Paths are relative to this file.
+#   wasr train --config cpu_smoke
+# Relative paths resolve against the working directory.
 seed: 0
 output: runs/cpu_smoke
 model:
   name: wasr_resnet18_imu
   backbone_weights: null
 data:
-  train: {format: mastr, root: ../runs/synth-mastr, split: train}
-  val: {format: mastr, root: ../runs/synth-mastr, split: val}
+  train: {format: mastr, root: runs/synth-mastr, split: train}
+  val: {format: mastr, root: runs/synth-mastr, split: val}
   size: [128, 96]
   batch_size: 4
   val_batch_size: 8

@@ -1,28 +1,32 @@
 # DeepLabv3+ (Chen et al., ECCV 2018): ResNet-101 at stride 16, ASPP 6/12/18, the
 # layer1 decoder.
 # The WaSR paper (Bovcon & Kristan, ICRA 2020) trained its comparison networks on MaSTr1325
-# with WaSR's schedule; this recipe is configs/wasr_paper.yaml with only the network changed:
+# with WaSR's schedule; this recipe is wasr_paper with only the network changed:
 # RMSProp with momentum 0.9, lr 1e-4 for every layer, polynomial decay 0.9 per step,
-# 5 epochs, images at 512x384, batch 3, the paper's online augmentation (mirroring,
-# rotations, elastic water, colour transfer), the focal loss averaged over the labelled
-# pixels (loss.gamma=0 makes it plain cross-entropy), L2 0.1 * 1e-6 * sum ||w||^2 / 2,
-# the resnet101 encoder from torchvision's ImageNet weights.
+# 5 epochs of 54,325 freshly augmented samples (the paper's augmented set), images at
+# 512x384, batch 3, the paper's online augmentation (mirroring, rotations, elastic water,
+# colour transfer), the focal loss averaged over the labelled pixels (loss.gamma=0 makes it
+# plain cross-entropy), L2 0.1 * 1e-6 * sum ||w||^2 / 2 over the convolution weights,
+# the resnet101 encoder from torchvision's ImageNet weights, the new layers Xavier-initialised.
+# Budget at batch 3 on one GPU: 18,108 steps per epoch, 90,540 in all.
 # The separation loss stays off (weight 0): it is WaSR's contribution, which the
 # off-the-shelf networks of the comparison do not have; the encoder's layer3 goes out as
 # `aux`, so loss.separation_weight=0.01 trains this network with it too.
-# Paths are relative to this file.
-#   wasr train --config configs/deeplabv3plus.yaml data.train.root=/data/mastr1325 data.val.root=/data/mastr1325
+# Relative paths resolve against the working directory.
+#   wasr train --config deeplabv3plus data.train.root=/data/mastr1325 data.val.root=/data/mastr1325
 seed: 0
 output: runs/deeplabv3plus
 model:
   name: deeplabv3plus
   backbone_weights: imagenet
+  decoder_init: xavier
 data:
-  train: {format: mastr, root: ../data/mastr1325, split: train}
-  val: {format: mastr, root: ../data/mastr1325, split: val}
+  train: {format: mastr, root: data/mastr1325, split: train}
+  val: {format: mastr, root: data/mastr1325, split: val}
   size: [512, 384]
   batch_size: 3
   workers: 4
+  samples_per_epoch: 54325
 augment:
   recipe: paper
 loss:

@@ -1,0 +1,45 @@
+# SegNet (Badrinarayanan et al., TPAMI 2017): VGG16-BN encoder, unpooling decoder.
+# The WaSR paper (Bovcon & Kristan, ICRA 2020) trained its comparison networks on MaSTr1325
+# with WaSR's schedule; this recipe is wasr_paper with only the network changed:
+# RMSProp with momentum 0.9, lr 1e-4 for every layer, polynomial decay 0.9 per step,
+# 5 epochs of 54,325 freshly augmented samples (the paper's augmented set), images at
+# 512x384, batch 3, the paper's online augmentation (mirroring, rotations, elastic water,
+# colour transfer), the focal loss averaged over the labelled pixels (loss.gamma=0 makes it
+# plain cross-entropy), L2 0.1 * 1e-6 * sum ||w||^2 / 2 over the convolution weights,
+# the vgg16_bn encoder from torchvision's ImageNet weights, the new layers Xavier-initialised.
+# Budget at batch 3 on one GPU: 18,108 steps per epoch, 90,540 in all.
+# The separation loss stays off (weight 0): it is WaSR's contribution, and SegNet has no
+# ResNet layer3 to apply it to (the model hands on no `aux` features).
+# Relative paths resolve against the working directory.
+#   wasr train --config segnet data.train.root=/data/mastr1325 data.val.root=/data/mastr1325
+seed: 0
+output: runs/segnet
+model:
+  name: segnet
+  backbone_weights: imagenet
+  decoder_init: xavier
+data:
+  train: {format: mastr, root: data/mastr1325, split: train}
+  val: {format: mastr, root: data/mastr1325, split: val}
+  size: [512, 384]
+  batch_size: 3
+  workers: 4
+  samples_per_epoch: 54325
+augment:
+  recipe: paper
+loss:
+  separation_weight: 0.0
+  normalization: labelled_pixels
+  l2: 1.0e-7
+optim:
+  lr: 1.0e-4
+  decoder_lr_mult: 1
+  bias_lr_mult: 1
+  alpha: 0.9
+  momentum: 0.9
+  weight_decay: 0.0
+  poly_power: 0.9
+  schedule: step
+trainer:
+  epochs: 5
+  checkpoint_every_steps: 500
