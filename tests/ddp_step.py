@@ -1,6 +1,8 @@
-"""Run by test_training_ddp.py: one DDP training step on two CPU processes (gloo).
+"""Run by test_training_ddp.py: one epoch of DDP training on two CPU processes (gloo).
 
-Each rank writes its weights and batch-norm statistics after the step to OUT/rank<r>.pt.
+Each rank writes its weights and batch-norm statistics after training, the rate of each
+optimizer group at every step and the schedule's total (Lightning's
+estimated_stepping_batches) to OUT/rank<r>.pt.
 Usage: python ddp_step.py DATA_ROOT OUT
 """
 
@@ -18,23 +20,31 @@ from wasr.training.sync_bn import synchronise_batch_norm
 
 
 class Dump(L.Callback):
+    def __init__(self):
+        self.rates = []
+
+    def on_train_batch_start(self, trainer, module, batch, batch_idx):
+        self.rates.append([group["lr"] for group in trainer.optimizers[0].param_groups])
+
     def on_train_end(self, trainer, module):
         state = {k: v.detach().clone() for k, v in module.model.state_dict().items()}
         sync = [type(m).__name__ for m in module.model.modules() if "BatchNorm" in type(m).__name__]
-        torch.save({"state": state, "batchnorm_types": sorted(set(sync))},
+        torch.save({"state": state, "batchnorm_types": sorted(set(sync)), "rates": torch.tensor(self.rates),
+                    "total": int(trainer.estimated_stepping_batches)},
                    Path(sys.argv[2]) / f"rank{trainer.global_rank}.pt")
 
 
 def main():
     root, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
-    config = load_config(None, ["model.name=wasr_resnet18_imu", "model.backbone_weights=null", "data.batch_size=2",
-                                "data.workers=0", "augment.recipe=none", "optim.lr=1.0e-4"])
+    config = load_config(None, [f"data.train.root={root}", "model.name=wasr_resnet18_imu",
+                                "model.backbone_weights=null", "data.batch_size=1", "data.workers=0",
+                                "augment.recipe=none", "optim.lr=1.0e-4", "optim.schedule=step", "trainer.epochs=1"])
     L.seed_everything(0, verbose=False)
     module = WaSRTraining(config)
     train = TrainingSet(MaSTr1325(root, imu=True), (64, 48), None, 0, imu=True)
     data = WaSRData(config, train, None, module.progress)
-    trainer = L.Trainer(accelerator="cpu", devices=2, strategy="ddp", max_steps=1,
+    trainer = L.Trainer(accelerator="cpu", devices=2, strategy="ddp", max_epochs=1,
                         use_distributed_sampler=False, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[Dump()])
     module.model = synchronise_batch_norm(module.model, on_cpu=True)  # what wasr train does for sync_batchnorm

@@ -76,7 +76,7 @@ def _integer(low: int | None = None, also: tuple = ()):
         if value in also and (value is None or _is_int(value)):
             return None
         if not _is_int(value) or (low is not None and value < low):
-            extra = "".join(f" or {a}" for a in also)
+            extra = "".join(f" or {'null' if a is None else a}" for a in also)
             return f"an integer{f' >= {low}' if low is not None else ''}{extra}"
     return check
 
