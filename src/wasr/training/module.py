@@ -10,7 +10,7 @@ from torch import nn
 from ..errors import InputError
 from ..models import build_model, get_config
 from .losses import CONVOLUTIONS, conv_weights, l2_penalty, wasr_loss
-from .plan import poly
+from .plan import PolyDecay
 
 CLASSES = ("obstacle", "water", "sky")
 
@@ -132,15 +132,19 @@ class WaSRTraining(L.LightningModule):
 
         The per-step total is Lightning's ``estimated_stepping_batches``: the batches of
         this process (the world size and ``data.samples_per_epoch`` included) over gradient
-        accumulation, times the epochs, bounded by ``trainer.max_steps``.
+        accumulation, times the epochs, bounded by ``trainer.max_steps``; it is read in
+        :meth:`on_train_start`.
         """
         o = self.config["optim"]
         groups = parameter_groups(self.model, o["lr"], o["decoder_lr_mult"], o["bias_lr_mult"])
         optimizer = torch.optim.RMSprop(groups, lr=o["lr"], alpha=o["alpha"], momentum=o["momentum"],
                                         weight_decay=o["weight_decay"])
         per_step = o["schedule"] == "step"
-        total = int(self.trainer.estimated_stepping_batches) if per_step else self.config["trainer"]["epochs"]
-        power = o["poly_power"]
-        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda i: poly(i, total, power))
+        self._decay = PolyDecay(o["poly_power"], None if per_step else self.config["trainer"]["epochs"])
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, self._decay)
         return {"optimizer": optimizer,
                 "lr_scheduler": {"scheduler": schedule, "interval": "step" if per_step else "epoch"}}
+
+    def on_train_start(self):
+        if self.config["optim"]["schedule"] == "step":
+            self._decay.total = int(self.trainer.estimated_stepping_batches)

@@ -17,6 +17,26 @@ def poly(progress: int, total: int, power: float) -> float:
     return max(0.0, 1 - progress / max(total, 1)) ** power
 
 
+class PolyDecay:
+    """The LR factor of a LambdaLR: :func:`poly` over ``total`` steps or epochs.
+
+    A per-step ``total`` is the trainer's count, known once it has set up this process's
+    data; :class:`~wasr.training.module.WaSRTraining` sets it when training starts (asking
+    earlier would load the data before a resume restores its position).  The factor of
+    step 0 is 1 whatever the total.
+    """
+
+    def __init__(self, power: float, total: int | None = None):
+        self.power, self.total = power, total
+
+    def __call__(self, progress: int) -> float:
+        if progress == 0:
+            return 1.0
+        if self.total is None:
+            raise RuntimeError("PolyDecay: the total is set when training starts")
+        return poly(progress, self.total, self.power)
+
+
 @dataclass
 class Plan:
     training_images: int
