@@ -392,6 +392,10 @@ def test_print_config_shows_the_merged_config_and_both_budgets(mastr):
         assert f"# optimizer steps     {steps}" in result.output
         assert "# training images     4" in result.output
     assert "#   decoder_biases    2e-05          5.915e-07" in result.output  # 2e-5 * (1 - 49 / 50) ** 0.9
+    refused = CliRunner().invoke(app, ["train", "--config", "wasr_pytorch", f"data.train.root={mastr}",
+                                       "trainer.strategy=ddpp", "--print-config"])
+    assert refused.exit_code == 2 and "error: trainer (accelerator auto, devices auto, strategy ddpp): You " \
+        "selected an invalid strategy name" in " ".join(refused.output.split())
 
 
 # ---- done when: one step of the published recipe agrees with the published LitModel

@@ -251,9 +251,10 @@ def train(
     if print_config:
         import yaml
 
+        budget = training_plan(settings)
         typer.echo(yaml.safe_dump(settings, sort_keys=False).rstrip())
         typer.echo("# plan")
-        for line in training_plan(settings).lines():
+        for line in budget.lines():
             typer.echo(f"# {line}")
         return
     result = run_training(settings, resume=resume)

@@ -10,10 +10,12 @@ from pathlib import Path
 
 import lightning as L
 import torch
+from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from ..errors import InputError
 from ..models import build_model, get_config, save_weights
 from .augment import Augment
 from .data import TrainingSet, WaSRData, checked, open_dataset
@@ -60,15 +62,20 @@ def _datasets(config: dict, imu: bool):
 
 
 def _trainer(config: dict, **extra) -> L.Trainer:
-    """The Lightning trainer of ``config`` (``extra``: callbacks, loggers, ...)."""
+    """The Lightning trainer of ``config`` (``extra``: callbacks, loggers, ...); settings this
+    machine cannot run (no GPU, an unknown strategy) are an :class:`InputError`."""
     t = config["trainer"]
-    return L.Trainer(
-        max_epochs=t["epochs"], max_steps=t["max_steps"],
-        max_time=timedelta(minutes=t["max_minutes"]) if t["max_minutes"] else None, precision=t["precision"],
-        accelerator=t["accelerator"], devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
-        accumulate_grad_batches=t["accumulate_batches"], use_distributed_sampler=False,
-        log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
-        num_sanity_val_steps=0, enable_model_summary=False, **extra)
+    try:
+        return L.Trainer(
+            max_epochs=t["epochs"], max_steps=t["max_steps"],
+            max_time=timedelta(minutes=t["max_minutes"]) if t["max_minutes"] else None, precision=t["precision"],
+            accelerator=t["accelerator"], devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
+            accumulate_grad_batches=t["accumulate_batches"], use_distributed_sampler=False,
+            log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
+            num_sanity_val_steps=0, enable_model_summary=False, **extra)
+    except (ValueError, TypeError, MisconfigurationException) as e:
+        raise InputError(f"trainer (accelerator {t['accelerator']}, devices {t['devices']}, strategy "
+                         f"{t['strategy']}): {e}") from None
 
 
 def training_plan(config: dict) -> Plan:
