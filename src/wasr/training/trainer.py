@@ -15,6 +15,7 @@ from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from ..data.datasets import DatasetError
 from ..errors import InputError
 from ..models import build_model, get_config, save_weights
 from .augment import Augment
@@ -82,7 +83,10 @@ def training_plan(config: dict) -> Plan:
     """What ``config`` would train on this machine (the training set is listed, not checked)."""
     imu = get_config(model_name(config)).imu
     trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    return plan(config, len(open_dataset(config["data"]["train"], imu)), trainer.world_size)
+    images = len(open_dataset(config["data"]["train"], imu))
+    if not images:
+        raise DatasetError(f"data.train: the training set at {config['data']['train']} holds no images")
+    return plan(config, images, trainer.world_size)
 
 
 def train(config: dict, resume: bool = False) -> TrainResult:
