@@ -206,7 +206,7 @@ def test_each_baseline_trains_exports_predicts_and_is_evaluated(name, data, tmp_
     assert float(error) < (1e-2 if name == "segnet" else 1e-4) and float(agreement) >= 99.5
 
     predictions = tmp_path / "pred"
-    cli("predict", mods, "--layout", "mods", "--model", name, "--weights", weights, "--out", predictions,
+    cli("predict", mods, "--source-layout", "mods", "--model", name, "--weights", weights, "--out", predictions,
         "--size", "64x64", "--backend", "torch")
     assert len(list(predictions.rglob("*.png"))) == 2
     # the MODS layout is written in the MODS palette; an untrained network may paint a frame all obstacle

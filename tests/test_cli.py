@@ -1,5 +1,6 @@
 """The command line, run as a user runs it."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -43,3 +44,18 @@ def test_a_bad_size_is_explained(tmp_path):
     assert not (tmp_path / "m.onnx").exists()
     result = run("export", "--size", "big", "--out", str(tmp_path / "m.onnx"))
     assert result.returncode == 2 and "WIDTHxHEIGHT" in result.stderr
+
+
+def test_version_and_one_spelling_for_each_option():
+    version = run("--version")
+    assert version.returncode == 0 and version.stdout.strip() == f"wasr {wasr.__version__}"
+    wide = {**os.environ, "COLUMNS": "250"}
+    helps = {name: " ".join(subprocess.run([sys.executable, "-m", "wasr", name, "--help"], capture_output=True,
+                                           text=True, env=wide).stdout.split())
+             for name in ("predict", "horizon", "synth")}
+    assert "<lars|mods|modd2|labels>" in helps["predict"] and "<tree|mods>" in helps["predict"]
+    assert "<mastr|mods|lars|video>" in helps["synth"] and "<deg|rad>" in helps["horizon"]
+    for name in ("predict", "horizon"):  # the camera, the angles and the output folder are spelt alike
+        for option in ("--calib", "-c", "--imu-log", "--mods-json", "--offsets", "--out", "-o"):
+            assert option in helps[name], (name, option)
+    assert "--overlay-dir" in helps["horizon"] and "--calibration" not in helps["horizon"]

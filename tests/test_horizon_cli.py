@@ -42,7 +42,7 @@ def expected(roll, pitch, size=(128, 96)):
 
 
 def test_fixed_angles_write_mastr_style_masks_and_overlays(tmp_path, calibration, frames):
-    result = run(frames, "-c", calibration, "--roll", 4, "--pitch", -1.5, "--overlay", tmp_path / "check")
+    result = run(frames, "-c", calibration, "--roll", 4, "--pitch", -1.5, "--overlay-dir", tmp_path / "check")
     assert result.returncode == 0, result.stderr
     masks = sorted((tmp_path / "seq" / "imus").glob("*.png"))
     assert [m.name for m in masks] == ["10.00.png", "10.50.png", "11.00.png"]
@@ -86,7 +86,7 @@ def test_mods_json_angles_by_sequence_folder(tmp_path, calibration):
     mods.write_text(json.dumps({"dataset": {"sequences": [{
         "path": "/kope100-00006790-00007090/frames/", "num_frames": 1,
         "frames": [{"image_file_name": "00006790L.jpg", "roll": 2.0, "pitch": 3.0}]}]}}))
-    result = run(folder, "-c", calibration, "--mods-json", mods, "--mods-seq", 1)
+    result = run(folder, "-c", calibration, "--mods-json", mods, "--offsets", "toolkit")
     assert result.returncode == 0, result.stderr
     mask = read_mask(folder.parent / "imus" / "00006790L.png")
     offset_roll, offset_pitch = np.degrees(0.039), np.degrees(-0.073)

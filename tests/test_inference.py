@@ -194,7 +194,7 @@ def test_predict_mods_layout_is_what_evaluate_reads(tmp_path):
     dataset = write_mods([generate_sequence(4, 2, (160, 120))], tmp_path / "mods")
     weights = wasr.save_weights(wasr.build_model("wasr_resnet18_imu"), tmp_path / "w.safetensors")
     out = tmp_path / "pred"
-    result = run_predict(dataset, "--layout", "mods", "--model", "wasr_resnet18_imu", "--weights", weights,
+    result = run_predict(dataset, "--source-layout", "mods", "--model", "wasr_resnet18_imu", "--weights", weights,
                          "--out", out, "--size", "128x96", "--backend", "torch")
     assert result.returncode == 0, result.stderr
     scored = subprocess.run([sys.executable, "-m", "wasr", "evaluate", "--dataset", str(dataset), "--predictions",

@@ -198,7 +198,7 @@ def test_a_mods_frame_name_that_climbs_out_is_refused(frames, tmp_path):
     annotations["dataset"]["sequences"][0]["frames"][0]["image_file_name"] = "../../../../secret.jpg"
     (dataset / "mods.json").write_text(json.dumps(annotations))
     write_image(tmp_path / "secret.jpg", np.zeros((72, 96, 3), np.uint8))
-    result = cli("predict", dataset, "--layout", "mods", "--out", tmp_path / "out", "--weights",
+    result = cli("predict", dataset, "--source-layout", "mods", "--out", tmp_path / "out", "--weights",
                  frames / "imu.safetensors", "--size", "64x48", "--backend", "torch")
     assert result.exit_code == 2 and "secret.jpg" in result.output and "image_file_name" in result.output
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").rglob("*.png"))

@@ -169,6 +169,6 @@ def test_synth_cli_writes_layouts_and_guards_folders(tmp_path):
     assert again.returncode == 2 and "is not empty" in again.stderr and "give --overwrite" in again.stderr
     assert synth("--layout", "mastr", "--out", out, "--frames", 2, "--overwrite").returncode == 0
     bad = synth("--layout", "coco", "--out", tmp_path / "x")
-    assert bad.returncode == 2 and "choose one of mastr, mods, lars, video" in bad.stderr
-    result = synth("--layout", "mods", "--out", tmp_path / "mods", "--frames", 2, "--sequences", 2, "--size", "128x96")
+    assert bad.returncode == 2 and "mastr" in bad.stderr
+    result = synth("--layout", "mods", "--out", tmp_path / "mods", "--frames", 2, "--num-sequences", 2, "--size", "128x96")
     assert result.returncode == 0 and len(MODS(tmp_path / "mods")) == 4

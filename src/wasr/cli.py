@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from enum import Enum
 from pathlib import Path
 from typing import Optional
 
@@ -24,17 +25,60 @@ class _Commands(TyperGroup):
             _fail(error)
 
 
-app = typer.Typer(cls=_Commands, add_completion=False, no_args_is_help=True,
+app = typer.Typer(cls=_Commands, no_args_is_help=True,
                   help="WaSR maritime obstacle detection: models, inference, training, evaluation.")
 
 
-# Options of `wasr horizon` and `wasr predict` for angles from an IMU log.
-IMU_UNITS = typer.Option("deg", help="units of the CSV log's angles: deg or rad")
+def _choices(name: str, values) -> type[Enum]:
+    """An Enum of string choices, so that --help and shell completion list them."""
+    return Enum(name, {v.replace("-", "_"): v for v in values}, type=str)
+
+
+Palette = _choices("Palette", ("lars", "mods", "modd2", "labels"))
+SourceLayout = _choices("SourceLayout", ("tree", "mods"))
+SynthLayout = _choices("SynthLayout", ("mastr", "mods", "lars", "video"))
+Units = _choices("Units", ("deg", "rad"))
+Offsets = _choices("Offsets", ("given", "toolkit"))
+
+
+def _version(show: bool) -> None:
+    if show:
+        from . import __version__
+
+        typer.echo(f"wasr {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="print the version and exit")) -> None:
+    """WaSR maritime obstacle detection: models, inference, training, evaluation."""
+
+
+# Options of `wasr horizon` and `wasr predict`: the camera and where each frame's roll and pitch come from.
+CALIB = typer.Option(None, "--calib", "-c", help="camera calibration: OpenCV/MODS YAML (M1, D1), or YAML/JSON "
+                     "with fx, fy, cx, cy")
+IMU_LOG = typer.Option(None, help="CSV timestamp,roll,pitch: angles at each frame's time")
+MODS_JSON = typer.Option(None, help="MODS mods.json: angles per frame of a MODS sequence")
+SEQUENCE = typer.Option(None, help="with --mods-json: the sequence folder (default: the folder above SOURCE)")
+ROLL = typer.Option(None, help="fixed roll in degrees for every frame")
+PITCH = typer.Option(None, help="fixed pitch in degrees for every frame")
+IMU_UNITS = typer.Option(Units.deg, help="units of the IMU log's angles")
 CLOCK_OFFSET = typer.Option(0.0, help="seconds added to frame times to reach the log's clock")
 FRAME_TIMES = typer.Option(None, help="CSV frame,timestamp for a folder of frames")
 MAX_GAP = typer.Option(1.0, help="longest IMU dropout (s) to interpolate across")
 ROLL_OFFSET = typer.Option(0.0, help="mounting roll of the camera (deg), subtracted")
 PITCH_OFFSET = typer.Option(0.0, help="mounting pitch of the camera (deg), subtracted")
+OFFSETS = typer.Option(Offsets.given, help="mounting offsets: given (--roll-offset/--pitch-offset), or toolkit "
+                       "(the MODS toolkit's for the --mods-json sequence)")
+
+
+def _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset, pitch_offset,
+            offsets):
+    from .geometry import AngleOptions
+
+    return AngleOptions(imu_log, mods_json, sequence, roll, pitch, imu_units.value, clock_offset, max_gap,
+                        roll_offset, pitch_offset, offsets == Offsets.toolkit)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -117,75 +161,56 @@ def demo(
 @app.command()
 def horizon(
     source: Path = typer.Argument(..., help="a folder of frames, one image, or a video"),
-    calibration: Path = typer.Option(..., "--calibration", "-c",
-                                     help="OpenCV/MODS YAML (M1, D1), or YAML/JSON with fx, fy, cx, cy"),
-    imu_log: Optional[Path] = typer.Option(None, help="CSV timestamp,roll,pitch matched to frame times"),
-    mods_json: Optional[Path] = typer.Option(None, help="MODS mods.json with roll/pitch per frame"),
-    sequence: Optional[str] = typer.Option(None, help="MODS sequence folder (default: the folder above SOURCE)"),
-    roll: Optional[float] = typer.Option(None, help="fixed roll in degrees for every frame"),
-    pitch: Optional[float] = typer.Option(None, help="fixed pitch in degrees for every frame"),
-    imu_units: str = IMU_UNITS,
+    calib: Path = typer.Option(..., "--calib", "-c", help="camera calibration: OpenCV/MODS YAML (M1, D1), or "
+                               "YAML/JSON with fx, fy, cx, cy"),
+    imu_log: Optional[Path] = IMU_LOG,
+    mods_json: Optional[Path] = MODS_JSON,
+    sequence: Optional[str] = SEQUENCE,
+    roll: Optional[float] = ROLL,
+    pitch: Optional[float] = PITCH,
+    imu_units: Units = IMU_UNITS,
     clock_offset: float = CLOCK_OFFSET,
     frame_times: Optional[Path] = FRAME_TIMES,
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,
-    mods_seq: Optional[int] = typer.Option(None, help="use the MODS toolkit's mounting offsets of seqNN"),
-    out: Optional[Path] = typer.Option(None, help="output folder (default: an 'imus' folder beside SOURCE)"),
-    overlay: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
+    offsets: Offsets = OFFSETS,
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="output folder (default: an 'imus' folder beside "
+                                       "SOURCE)"),
+    overlay_dir: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
     overwrite: bool = typer.Option(False, help="replace the masks an earlier `wasr horizon` wrote there"),
 ) -> None:
     """Write 0/1 horizon masks (MaSTr1325 'imus' naming) from a calibration and IMU angles."""
     from rich.progress import Progress
 
     from .data.frames import FrameSource, read_frame_times
-    from .geometry import (ImuLog, Offsets, fixed_angles, load_calibration, logged_angles,
-                           mods_offsets, read_mods_angles, tabled_angles, write_horizon_masks)
+    from .geometry import default_mask_folder, load_calibration, write_horizon_masks
 
-    given = [imu_log is not None, mods_json is not None, roll is not None or pitch is not None]
-    if sum(given) != 1:
-        _fail(ValueError("give the angles one way: --imu-log, --mods-json, or --roll and --pitch"))
-    if mods_seq is not None and (roll_offset or pitch_offset):
-        _fail(ValueError("--mods-seq sets the mounting offsets; do not also give --roll-offset/--pitch-offset"))
-    try:
-        camera = load_calibration(calibration)
-        frames = FrameSource(source, read_frame_times(frame_times) if frame_times else None)
-        if imu_log is not None:
-            angles = logged_angles(ImuLog.from_csv(imu_log, units=imu_units, max_gap_s=max_gap), clock_offset)
-        elif mods_json is not None:
-            name = sequence or source.resolve().parent.name
-            table = read_mods_angles(mods_json)
-            if name not in table:
-                raise ValueError(f"{mods_json}: no sequence {name!r} (give --sequence; it has "
-                                 f"{', '.join(sorted(table)[:5])}{', ...' if len(table) > 5 else ''})")
-            angles = tabled_angles(table[name], f"{mods_json} ({name})")
-        else:
-            angles = fixed_angles(roll or 0.0, pitch or 0.0)
-        offsets = mods_offsets(mods_seq) if mods_seq is not None else Offsets(roll_offset, pitch_offset)
-        target = out or (source.parent / "imus" if source.is_dir() else source.parent / f"{source.stem}_imus")
-        with Progress(transient=True) as bar:
-            task = bar.add_task("horizon masks", total=len(frames) or None)
-            run = write_horizon_masks(frames, camera, angles, target, offsets, overlay,
-                                      progress=lambda done, total: bar.update(task, completed=done),
-                                      overwrite=overwrite)
-    except (ValueError, FileNotFoundError) as e:
-        _fail(e)
+    angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
+                     pitch_offset, offsets)
+    raw, mounting = angles.resolve(source)
+    camera = load_calibration(calib)
+    frames = FrameSource(source, read_frame_times(frame_times) if frame_times else None)
+    with Progress(transient=True) as bar:
+        task = bar.add_task("horizon masks", total=len(frames) or None)
+        run = write_horizon_masks(frames, camera, raw, out or default_mask_folder(source), mounting, overlay_dir,
+                                  progress=lambda done, total: bar.update(task, completed=done), overwrite=overwrite)
     rolls = [r for _, r, _ in run.frames]
     pitches = [p for _, _, p in run.frames]
     typer.echo(f"wrote {len(run.frames)} masks to {run.out_dir}"
                + (f" and overlays to {run.overlay_dir}" if run.overlay_dir else ""))
     typer.echo(f"roll {min(rolls):.2f} to {max(rolls):.2f} deg, pitch {min(pitches):.2f} to "
-               f"{max(pitches):.2f} deg (after offsets {offsets.roll:.3f}, {offsets.pitch:.3f})")
+               f"{max(pitches):.2f} deg (after offsets {mounting.roll:.3f}, {mounting.pitch:.3f})")
 
 
 @app.command()
 def synth(
-    layout: str = typer.Option(..., help="mastr, mods, lars or video"),
-    out: Path = typer.Option(..., help="output folder"),
+    layout: SynthLayout = typer.Option(..., help="the dataset layout to write"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder"),
     frames: int = typer.Option(20, min=1, help="frames (per sequence for mods)"),
     seed: int = typer.Option(0, help="same seed, same bytes"),
     size: str = typer.Option("512x384", help="WIDTHxHEIGHT, e.g. 1278x958"),
-    sequences: int = typer.Option(2, min=1, help="MODS: how many sequences"),
+    num_sequences: int = typer.Option(2, min=1, help="MODS: how many sequences"),
     fps: float = typer.Option(10.0, help="frame rate of sequences (mods, video)"),
     overwrite: bool = typer.Option(False, help="replace an earlier `wasr synth` output in --out (only its files "
                                    "are removed)"),
@@ -197,11 +222,9 @@ def synth(
     from .data.synthetic.writers import write_lars, write_mastr, write_mods, write_video
     from .outputs import OutputFolder
 
-    layouts = ("mastr", "mods", "lars", "video")
-    if layout not in layouts:
-        _fail(ValueError(f"--layout {layout!r}: choose one of {', '.join(layouts)}"))
+    layout = layout.value
     size_wh = parse_size(size)
-    total = frames * (sequences if layout == "mods" else 1)
+    total = frames * (num_sequences if layout == "mods" else 1)
     with OutputFolder(out, "synth", overwrite=overwrite), Progress(transient=True) as bar:
         task = bar.add_task(f"synthetic {layout}", total=total)
         tick = lambda done: bar.update(task, completed=done)  # noqa: E731
@@ -210,7 +233,7 @@ def synth(
         elif layout == "lars":
             write_lars(generate_scenes(seed, frames, size_wh), out, progress=tick)
         elif layout == "mods":
-            write_mods((generate_sequence(seed + k, frames, size_wh, fps) for k in range(sequences)), out,
+            write_mods((generate_sequence(seed + k, frames, size_wh, fps) for k in range(num_sequences)), out,
                        progress=tick)
         else:
             write_video(generate_sequence(seed, frames, size_wh, fps), out / "synthetic.mp4", fps, progress=tick)
@@ -337,25 +360,28 @@ def evaluate(
 @app.command()
 def predict(
     source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, or a MODS folder"),
-    out: Path = typer.Option(..., help="output folder; its tree mirrors SOURCE"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder; its tree mirrors SOURCE"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors)"),
     model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
     random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)"),
-    palette: str = typer.Option("lars", help="mask colours: lars, mods, modd2, or labels (class ids)"),
+    palette: Palette = typer.Option(Palette.lars, help="mask colours, or labels (class ids)"),
     overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)"),
     imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)"),
-    roll: Optional[float] = typer.Option(None, help="fixed roll (deg) for the horizon, with --calib"),
-    pitch: Optional[float] = typer.Option(None, help="fixed pitch (deg) for the horizon, with --calib"),
-    calib: Optional[Path] = typer.Option(None, help="camera calibration for horizons from angles"),
-    imu_log: Optional[Path] = typer.Option(None, help="CSV timestamp,roll,pitch: horizons at each frame's time "
-                                           "(with --calib)"),
-    imu_units: str = IMU_UNITS,
+    calib: Optional[Path] = CALIB,
+    imu_log: Optional[Path] = IMU_LOG,
+    mods_json: Optional[Path] = MODS_JSON,
+    sequence: Optional[str] = SEQUENCE,
+    roll: Optional[float] = ROLL,
+    pitch: Optional[float] = PITCH,
+    imu_units: Units = IMU_UNITS,
     clock_offset: float = CLOCK_OFFSET,
     frame_times: Optional[Path] = FRAME_TIMES,
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,
-    layout: str = typer.Option("tree", help="tree, or mods: SOURCE is a MODS folder, write what evaluate reads"),
+    offsets: Offsets = OFFSETS,
+    source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
+                                               "SOURCE is a MODS folder; write what `wasr evaluate` reads"),
     masks: bool = typer.Option(False, help="video: also write each frame's mask"),
     backend: str = typer.Option("auto", help="auto (the fastest that agrees with float32), torch (float32), "
                                              "torch-bf16, onnxruntime, openvino or openvino-bf16"),
@@ -374,41 +400,25 @@ def predict(
     from .data.frames import read_frame_times
     from .inference.detector import Detector
     from .inference.horizons import HorizonSource, require_horizons
-    from .inference.predict import is_video, predict_images, predict_mods, predict_video
-    from .models import get_config, model_of
+    from .inference.predict import is_video, predict as run_predict
+    from .models import get_config
 
-    if palette not in ("lars", "mods", "modd2", "labels"):
-        _fail(ValueError(f"--palette {palette!r}: choose lars, mods, modd2 or labels"))
-    if layout not in ("tree", "mods"):
-        _fail(ValueError(f"--layout {layout!r}: choose tree or mods"))
-    if weights is None and not random_weights:
-        _fail(ValueError("give --weights (a checkpoint); random weights are never what a prediction needs "
-                         "(--random-weights --model NAME runs them anyway, to try the pipeline)"))
-    if weights is not None and random_weights:
-        _fail(ValueError("give --weights or --random-weights, not both"))
-    if random_weights and model is None:
-        _fail(ValueError("--random-weights needs --model NAME"))
+    name = _model_to_run(weights, model, random_weights)
     working_size = parse_size(size)
-    horizons = HorizonSource.from_options(imu_dir, calib, imu_log, roll, pitch, imu_units, clock_offset, max_gap,
-                                          roll_offset, pitch_offset, frame_times)
-    times = read_frame_times(frame_times) if frame_times else None
-    name = model or model_of(weights)
-    if layout != "mods":  # a MODS folder brings its horizon masks
+    angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
+                     pitch_offset, offsets)
+    horizons = HorizonSource.from_options(imu_dir, calib, angles, frame_times, source)
+    if source_layout == SourceLayout.tree:  # a MODS folder brings its horizon masks
         require_horizons(get_config(name), horizons, video=is_video(source))
+    times = read_frame_times(frame_times) if frame_times else None
     detector = Detector(name, str(weights) if weights else None, backend=backend, size=working_size)
     if detector.trials:
         typer.echo(f"backend auto chose {detector.backend}: " + "; ".join(map(str, detector.trials)))
     start = time.perf_counter()
     with Progress(transient=True) as bar:
         task = bar.add_task(f"predicting ({detector.backend})", total=None)
-        tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
-        if layout == "mods":
-            run = predict_mods(detector, source, out, overwrite, progress=tick)
-        elif is_video(source):
-            run = predict_video(detector, source, out, palette if palette != "labels" else "lars", masks,
-                                horizons, overwrite, progress=tick)
-        else:
-            run = predict_images(detector, source, out, palette, overlay, horizons, times, overwrite, progress=tick)
+        run = run_predict(detector, source, out, palette.value, overlay, horizons, times, source_layout.value, masks,
+                          overwrite, progress=lambda done, total: bar.update(task, completed=done, total=total))
     seconds = time.perf_counter() - start
     typer.echo(f"wrote {run.written} frames to {out} ({run.written / seconds:.2f} frames/s, backend {detector.backend})"
                + (f", skipped {run.skipped} already done" if run.skipped else ""))
@@ -416,6 +426,20 @@ def predict(
         typer.secho(f"failed: {problem}", fg=typer.colors.YELLOW, err=True)
     if run.failed:
         raise typer.Exit(code=1)
+
+
+def _model_to_run(weights: Path | None, model: str | None, random_weights: bool) -> str:
+    """The model `wasr predict` runs: --model, or the one the weights hold; random weights only when asked."""
+    from .models import model_of
+
+    if weights is None and not random_weights:
+        raise InputError("give --weights (a checkpoint); random weights are never what a prediction needs "
+                         "(--random-weights --model NAME runs them anyway, to try the pipeline)")
+    if weights is not None and random_weights:
+        raise InputError("give --weights or --random-weights, not both")
+    if random_weights and model is None:
+        raise InputError("--random-weights needs --model NAME")
+    return model or model_of(weights)
 
 
 @app.command()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..data.frames import Frame, FrameSource
@@ -13,7 +13,7 @@ from ..outputs import OutputFolder
 from ..viz import horizon_overlay
 from .calibration import Calibration
 from .horizon import horizon_line, line_mask
-from .imu import ImuError, ImuLog, Offsets
+from .imu import ImuError, ImuLog, Offsets, mods_offsets, read_mods_angles, toolkit_sequence_mapping
 
 AngleSource = Callable[[Frame], tuple[float, float]]
 
@@ -43,6 +43,71 @@ def tabled_angles(table: dict[str, tuple[float, float]], source: str = "the angl
     return angles
 
 
+@dataclass(frozen=True)
+class AngleOptions:
+    """How each frame's roll and pitch are found, in one of three ways: an IMU log (``imu_log``, at the
+    frame's time plus ``clock_offset``), MODS's ``mods_json`` (by frame name, for ``sequence``), or
+    fixed ``roll``/``pitch``; the camera's mounting offsets are then subtracted: ``roll_offset`` and
+    ``pitch_offset``, or with ``toolkit_offsets`` the MODS toolkit's for the sequence's seqNN."""
+
+    imu_log: Path | None = None
+    mods_json: Path | None = None
+    sequence: str | None = None
+    roll: float | None = None
+    pitch: float | None = None
+    units: str = "deg"
+    clock_offset: float = 0.0
+    max_gap: float = 1.0
+    roll_offset: float = 0.0
+    pitch_offset: float = 0.0
+    toolkit_offsets: bool = False
+
+    @property
+    def ways(self) -> int:
+        """How many ways of the three are given (one is needed to make angles)."""
+        return sum([self.imu_log is not None, self.mods_json is not None,
+                    self.roll is not None or self.pitch is not None])
+
+    def resolve(self, source=None) -> tuple[AngleSource, Offsets]:
+        """(raw angles per frame, the offsets to subtract); ``source``: the frames' folder (MODS: its
+        sequence is the folder above it unless ``sequence`` names one)."""
+        if self.ways != 1:
+            raise ImuError("give the angles one way: --imu-log, --mods-json, or --roll and --pitch")
+        if self.toolkit_offsets and (self.roll_offset or self.pitch_offset):
+            raise ImuError("--offsets toolkit sets the mounting offsets; do not also give --roll-offset/--pitch-offset")
+        if self.toolkit_offsets and self.mods_json is None:
+            raise ImuError("--offsets toolkit picks the MODS toolkit's offsets of a MODS sequence: give --mods-json")
+        if self.imu_log is not None:
+            angles = logged_angles(ImuLog.from_csv(self.imu_log, units=self.units, max_gap_s=self.max_gap),
+                                   self.clock_offset)
+        elif self.mods_json is not None:
+            name = self.sequence or (Path(source).resolve().parent.name if source is not None else "")
+            table = read_mods_angles(self.mods_json)
+            if name not in table:
+                listed = ", ".join(sorted(table)[:5]) + (", ..." if len(table) > 5 else "")
+                raise ImuError(f"{self.mods_json}: no sequence {name!r} (give --sequence; it has {listed})")
+            angles = tabled_angles(table[name], f"{self.mods_json} ({name})")
+            if self.toolkit_offsets:
+                mapping = toolkit_sequence_mapping()
+                if name not in mapping:
+                    raise ImuError(f"sequence {name!r} is not one of the MODS toolkit's 94 sequences, so it has no "
+                                   "toolkit offsets: give --roll-offset/--pitch-offset")
+                return angles, mods_offsets(mapping[name])
+        else:
+            angles = fixed_angles(self.roll or 0.0, self.pitch or 0.0)
+        return angles, Offsets(self.roll_offset, self.pitch_offset)
+
+    def key(self) -> dict:
+        """What identifies these angles in a run's settings (files by their SHA-256)."""
+        from ..files import sha256
+
+        fields = {k: v for k, v in asdict(self).items() if v is not None}
+        for name in ("imu_log", "mods_json"):
+            if name in fields:
+                fields[name] = sha256(fields[name])
+        return fields
+
+
 @dataclass
 class HorizonRun:
     """What :func:`write_horizon_masks` wrote: per frame (name, roll, pitch) in degrees."""
@@ -50,6 +115,13 @@ class HorizonRun:
     out_dir: Path
     frames: list[tuple[str, float, float]] = field(default_factory=list)
     overlay_dir: Path | None = None
+
+
+def default_mask_folder(source) -> Path:
+    """Where masks of ``source`` go by default: ``imus/`` beside a folder of frames (MaSTr1325's layout),
+    ``<stem>_imus/`` beside a video or an image."""
+    source = Path(source)
+    return source.parent / "imus" if source.is_dir() else source.parent / f"{source.stem}_imus"
 
 
 def write_horizon_masks(source: FrameSource, calibration: Calibration, angles: AngleSource,

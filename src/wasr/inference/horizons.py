@@ -8,9 +8,8 @@ from pathlib import Path
 from ..data.frames import Frame
 from ..errors import InputError
 from ..files import sha256
-from ..geometry.batch import AngleSource, fixed_angles, logged_angles
+from ..geometry.batch import AngleOptions, AngleSource
 from ..geometry.calibration import Calibration, load_calibration
-from ..geometry.imu import ImuLog, Offsets
 from ..imageio import read_mask
 
 
@@ -29,35 +28,27 @@ class HorizonSource:
     key: dict = field(default_factory=dict)
 
     @classmethod
-    def from_options(cls, imu_dir=None, calibration=None, imu_log=None, roll: float | None = None,
-                     pitch: float | None = None, units: str = "deg", clock_offset: float = 0.0,
-                     max_gap: float = 1.0, roll_offset: float = 0.0, pitch_offset: float = 0.0,
-                     frame_times=None) -> HorizonSource | None:
-        """The source the options name (None when they name none), checked before any frame is read."""
-        fixed = roll is not None or pitch is not None
-        ways = [imu_dir is not None, imu_log is not None, fixed]
-        if sum(ways) > 1:
-            raise InputError("give the horizon one way: --imu-dir, --imu-log, or --roll and --pitch")
+    def from_options(cls, imu_dir=None, calibration=None, angles: AngleOptions = AngleOptions(),
+                     frame_times=None, source=None) -> HorizonSource | None:
+        """The source the options name (None when they name none), checked before any frame is read;
+        ``source``: the frames' folder (for MODS angles by sequence)."""
+        if imu_dir is not None and angles.ways:
+            raise InputError("give the horizon one way: --imu-dir, or angles (--imu-log, --mods-json, "
+                             "--roll and --pitch) with --calib")
         if imu_dir is not None:
             imu_dir = Path(imu_dir)
             if not imu_dir.is_dir():
                 raise InputError(f"{imu_dir}: no such folder of horizon masks (--imu-dir)")
             return cls(imu_dir=imu_dir, key={"imu_dir": str(imu_dir.resolve())})
-        if not (imu_log is not None or fixed):
+        if not angles.ways:
             return None
         if calibration is None:
             raise InputError("horizons from angles need the camera: give --calib")
         camera = load_calibration(calibration)
-        key = {"calibration": sha256(calibration), "roll_offset": roll_offset, "pitch_offset": pitch_offset}
-        if imu_log is not None:
-            logged = logged_angles(ImuLog.from_csv(imu_log, units=units, max_gap_s=max_gap), clock_offset)
-            key.update(imu_log=sha256(imu_log), units=units, clock_offset=clock_offset, max_gap=max_gap,
-                       frame_times=sha256(frame_times) if frame_times else None)
-        else:
-            logged = fixed_angles(roll or 0.0, pitch or 0.0)
-            key.update(roll=roll or 0.0, pitch=pitch or 0.0)
-        offsets = Offsets(roll_offset, pitch_offset)
-        return cls(angles=lambda frame: offsets.apply(*logged(frame)), calibration=camera, key=key)
+        raw, offsets = angles.resolve(source)
+        key = {"calibration": sha256(calibration), **angles.key(),
+               "frame_times": sha256(frame_times) if frame_times else None}
+        return cls(angles=lambda frame: offsets.apply(*raw(frame)), calibration=camera, key=key)
 
     def inputs(self, frame: Frame) -> dict:
         """The horizon keyword arguments of :meth:`Detector.detect` for ``frame`` (named as its mask)."""

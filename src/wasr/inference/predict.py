@@ -218,5 +218,19 @@ def predict_video(detector: Detector, video, out, palette: str = "lars", masks: 
     return run
 
 
+def predict(detector: Detector, source, out, palette: str = "lars", overlay: bool = False,
+            horizons: HorizonSource | None = None, frame_times: dict[str, float] | None = None,
+            layout: str = "tree", masks: bool = False, overwrite: bool = False, progress=None) -> PredictRun:
+    """``wasr predict``: a MODS folder (``layout="mods"``), a video, or images (a file, folder or glob)."""
+    if layout not in ("tree", "mods"):
+        raise InputError(f"layout {layout!r}: choose tree or mods")
+    if layout == "mods":
+        return predict_mods(detector, source, out, overwrite, progress)
+    if is_video(source):
+        return predict_video(detector, source, out, palette if palette != "labels" else "lars", masks, horizons,
+                             overwrite, progress)
+    return predict_images(detector, source, out, palette, overlay, horizons, frame_times, overwrite, progress)
+
+
 def is_video(source) -> bool:
     return Path(source).suffix.lower() in VIDEO_SUFFIXES and Path(source).is_file()
