@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
 
 from mods_cases import make_mods_case  # noqa: E402
 
-from wasr.evaluation.mods_dataset import evaluate_mods  # noqa: E402
+from wasr import ModsOptions, evaluate  # noqa: E402
 
 
 def main() -> None:
@@ -37,7 +37,7 @@ def main() -> None:
             n = args.sequences * args.frames
             for workers in (1, 2):
                 start = time.perf_counter()
-                evaluate_mods(dataset, predictions, palette="mods", workers=workers)
+                evaluate("mods", dataset, predictions, ModsOptions(palette="mods", workers=workers))
                 seconds = time.perf_counter() - start
                 print(f"| {label} | {workers} | {n} | {seconds:.1f} | {n / seconds:.1f} | "
                       f"{8000 / (n / seconds) / 60:.1f} min |", flush=True)

@@ -15,9 +15,8 @@ from wasr.cli import app
 from wasr.data.datasets import MaSTr1325
 from wasr.errors import InputError
 from wasr.geometry import mods_offsets
-from wasr.geometry.imu import ImuError
 from wasr.imageio import write_image
-from wasr.mods_format import sequence_folder
+from wasr.data.mods import sequence_folder
 
 CASE = Path(__file__).parent / "data" / "toolkit_cases"
 FIRST = "synth01-00000000-00000005"
@@ -93,7 +92,7 @@ def test_a_sequence_missing_from_the_toolkits_table_is_named_with_the_choices(tm
 
 
 def test_the_carried_table_is_the_toolkits(tmp_path):
-    from wasr.geometry.imu import read_sequence_mapping, toolkit_sequence_mapping
+    from wasr.data.mods import read_sequence_mapping, toolkit_sequence_mapping
 
     table = toolkit_sequence_mapping()
     assert len(table) == 94 and sorted(table.values()) == list(range(1, 95))
@@ -101,7 +100,7 @@ def test_the_carried_table_is_the_toolkits(tmp_path):
     assert mods_offsets(table["stru02-00118250-00118800"]).pitch == pytest.approx(math.degrees(-0.063))
     bad = tmp_path / "mapping.txt"
     bad.write_text(f"{REAL} seq01\nkope100-00011830-00012500 2\n")
-    with pytest.raises(ImuError, match=r"mapping.txt, line 2: expected '<sequence folder> seqNN', got"):
+    with pytest.raises(InputError, match=r"mapping.txt, line 2: expected '<sequence folder> seqNN', got"):
         read_sequence_mapping(bad)
 
 

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from wasr.geometry import ImuError, ImuLog, Offsets, mods_offsets, read_mods_angles
+from wasr.data.mods import read_mods_angles
+from wasr.geometry import ImuError, ImuLog, Offsets, mods_offsets
 
 
 def write_log(tmp_path, text, name="imu.csv"):

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from wasr.evaluation.common import EvaluationError
-from wasr.evaluation.lars import evaluate_frame, evaluate_lars
+from wasr import LarsOptions, evaluate
+from wasr.evaluation.lars import evaluate_frame
 
 # The public LaRS evaluator (lojzezust/lars_evaluator, evaluate.py at 204edd4, semantic mode,
 # default v1.0.0 settings) on make_lars_case(seed=1) printed:
@@ -29,16 +30,17 @@ def case():
 
 
 def test_numbers_equal_the_lars_evaluator(case):
-    summary, frames = evaluate_lars(*case)
-    seg, obstacles = summary["segmentation"], summary["obstacles"]["overall"]
-    assert 100 * seg["iou"]["obstacle"] == pytest.approx(TOOLKIT["IoU_obstacle"], abs=1e-9)
-    assert 100 * seg["iou"]["water"] == pytest.approx(TOOLKIT["IoU_water"], abs=1e-9)
-    assert 100 * seg["iou"]["sky"] == pytest.approx(TOOLKIT["IoU_sky"], abs=1e-9)
-    assert 100 * seg["miou"] == pytest.approx(TOOLKIT["mIoU"], abs=1e-9)
-    assert 100 * summary["water_edge"]["accuracy"] == pytest.approx(TOOLKIT["WE_acc"], abs=1e-9)
-    assert (obstacles["tp"], obstacles["fn"], obstacles["fp"]) == (TOOLKIT["TP"], TOOLKIT["FN"], TOOLKIT["FP"])
-    assert 100 * obstacles["f1"] == pytest.approx(TOOLKIT["F1"], abs=1e-9)
-    assert 100 * seg["q"] == pytest.approx(TOOLKIT["Q"], abs=1e-9)  # mIoU x F1 / 100, in percent
+    result = evaluate("lars", *case)
+    scores, frames = result.summary.scores, result.frames
+    seg, obstacles = scores.segmentation, scores.obstacles
+    assert 100 * seg.iou["obstacle"] == pytest.approx(TOOLKIT["IoU_obstacle"], abs=1e-9)
+    assert 100 * seg.iou["water"] == pytest.approx(TOOLKIT["IoU_water"], abs=1e-9)
+    assert 100 * seg.iou["sky"] == pytest.approx(TOOLKIT["IoU_sky"], abs=1e-9)
+    assert 100 * seg.miou == pytest.approx(TOOLKIT["mIoU"], abs=1e-9)
+    assert 100 * scores.water_edge.accuracy == pytest.approx(TOOLKIT["WE_acc"], abs=1e-9)
+    assert (obstacles.tp, obstacles.fn, obstacles.fp) == (TOOLKIT["TP"], TOOLKIT["FN"], TOOLKIT["FP"])
+    assert 100 * obstacles.f1 == pytest.approx(TOOLKIT["F1"], abs=1e-9)
+    assert 100 * seg.q == pytest.approx(TOOLKIT["Q"], abs=1e-9)  # mIoU x F1 / 100, in percent
     assert len(frames) == 8
 
 
@@ -49,9 +51,9 @@ def test_a_perfect_prediction_scores_full_marks(case, tmp_path):
     for name in (split / "image_list.txt").read_text().split():
         labels = read_mask(split / "semantic_masks" / f"{name}.png")
         write_image(tmp_path / f"{name}.png", np.where(labels == 255, 0, labels).astype(np.uint8))
-    summary, _ = evaluate_lars(split, tmp_path)
-    assert summary["segmentation"]["miou"] == 1.0 and summary["water_edge"]["accuracy"] == 1.0
-    assert summary["obstacles"]["overall"]["fn"] == 0 and summary["obstacles"]["overall"]["fp"] == 0
+    scores = evaluate("lars", split, tmp_path).summary.scores
+    assert scores.segmentation.miou == 1.0 and scores.water_edge.accuracy == 1.0
+    assert scores.obstacles.fn == 0 and scores.obstacles.fp == 0
 
 
 def test_cli_lars_summary(case, tmp_path):
@@ -70,15 +72,15 @@ def test_missing_and_broken_inputs(case, tmp_path):
     shutil.copytree(predictions, partial)
     (partial / "0003.png").unlink()
     with pytest.raises(EvaluationError, match=r"1 of 8 prediction files are missing, e.g.\n  .*0003.png"):
-        evaluate_lars(split, partial)
-    assert evaluate_lars(split, partial, missing="skip")[0]["frames"] == 7
+        evaluate("lars", split, partial)
+    assert evaluate("lars", split, partial, LarsOptions(missing="skip")).summary.scores.frames == 7
     broken = tmp_path / "split"
     shutil.copytree(split, broken)
     (broken / "panoptic_annotations.json").write_text("[]")
     with pytest.raises(EvaluationError, match="not a LaRS panoptic annotation file"):
-        evaluate_lars(broken, predictions)
+        evaluate("lars", broken, predictions)
     with pytest.raises(EvaluationError, match="not a LaRS split folder"):
-        evaluate_lars(tmp_path / "none", predictions)
+        evaluate("lars", tmp_path / "none", predictions)
 
 
 def test_unknown_colours_count_as_wrong():
@@ -95,11 +97,11 @@ def test_unknown_colours_count_as_wrong():
 def test_the_fixture_generator_still_makes_a_scoreable_split(tmp_path):
     from lars_cases import make_lars_case
 
-    summary, _ = evaluate_lars(*make_lars_case(tmp_path, frames=2))
-    assert summary["frames"] == 2 and 0 < summary["segmentation"]["miou"] <= 1
+    scores = evaluate("lars", *make_lars_case(tmp_path, frames=2)).summary.scores
+    assert scores.frames == 2 and 0 < scores.segmentation.miou <= 1
 
 
 def test_parallel_workers_give_the_same_numbers(case):
-    serial, _ = evaluate_lars(*case)
-    parallel, _ = evaluate_lars(*case, workers=2)
+    serial = evaluate("lars", *case).summary
+    parallel = evaluate("lars", *case, LarsOptions(workers=2)).summary
     assert parallel == serial

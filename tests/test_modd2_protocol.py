@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from scipy.io import savemat
 
 from wasr.evaluation.common import EvaluationError
-from wasr.evaluation.modd2 import SEQUENCES, detect, evaluate_frame, evaluate_modd2, summarise
+from wasr import Modd2Options, evaluate
+from wasr.evaluation.modd2 import SEQUENCES, detect, evaluate_frame, summarise
 from wasr.imageio import write_image
 
 SX, SY = 1278 / 512, 958 / 384
@@ -104,9 +105,9 @@ def test_edge_error_and_summary():
     off = evaluate_frame(sea(160), edge_at(150), [])
     assert near.rmse * 958 < 3 and off.rmse * 958 == pytest.approx(10 * SY, abs=3)
     s = summarise([near, off])
-    assert s["water_edge"]["error_px"] == pytest.approx((near.rmse + off.rmse) / 2 * 958)
-    assert s["water_edge"]["std_px"] == pytest.approx(np.std([near.rmse, off.rmse], ddof=1) * 958)
-    assert s["obstacles"]["overall"]["f1"] is None  # nothing to find, nothing found: undefined, not perfect
+    assert s.water_edge.error_px == pytest.approx((near.rmse + off.rmse) / 2 * 958)
+    assert s.water_edge.std_px == pytest.approx(np.std([near.rmse, off.rmse], ddof=1) * 958)
+    assert s.obstacles.f1 is None  # nothing to find, nothing found: undefined, not perfect
 
 
 @settings(max_examples=30, deadline=None)
@@ -135,8 +136,8 @@ def make_dataset(root):
 
 def test_dataset_and_cli(tmp_path):
     root = make_dataset(tmp_path)
-    summary, frames = evaluate_modd2(root, root / "predictions", method="M")
-    assert summary["frames"] == 2 and summary["obstacles"]["overall"]["tp"] == 2
+    scores = evaluate("modd2", root, root / "predictions", Modd2Options(method="M")).summary.scores
+    assert scores.frames == 2 and scores.obstacles.tp == 2
     out = tmp_path / "out"
     result = subprocess.run([sys.executable, "-m", "wasr", "evaluate", "--protocol", "modd2", "--dataset", str(root),
                              "--predictions", str(root / "predictions"), "--method", "M", "--out", str(out)],
@@ -146,12 +147,12 @@ def test_dataset_and_cli(tmp_path):
     assert set(saved["water_edge"]) == {"error_px", "std_px"} and "mu_edg" in result.stdout
     (root / "predictions" / "seq01" / "M" / "00004502L_pred.png").unlink()
     with pytest.raises(EvaluationError, match="1 of 2 prediction files are missing"):
-        evaluate_modd2(root, root / "predictions", method="M")
+        evaluate("modd2", root, root / "predictions", Modd2Options(method="M"))
     (root / "annotationsV2" / SEQUENCES[0] / "ground_truth" / "00004501L.mat").write_bytes(b"junk")
     with pytest.raises(EvaluationError, match="00004501L.mat: not a MODD2 annotation file"):
-        evaluate_modd2(root, root / "predictions", method="M", missing="skip")
+        evaluate("modd2", root, root / "predictions", Modd2Options(method="M", missing="skip"))
     with pytest.raises(EvaluationError, match="not a MODD2 folder"):
-        evaluate_modd2(tmp_path / "nowhere", root)
+        evaluate("modd2", tmp_path / "nowhere", root)
 
 
 # The MODD2 toolkit's functions (bborja/modd 875e1a5: filter_sea_edge, poly2mask, filter_obstacles,
@@ -166,10 +167,10 @@ OCTAVE_COUNTS = {
 
 def test_detections_and_matches_equal_the_modd2_code_run_in_octave():
     case = Path(__file__).parent / "data" / "toolkit_cases"
-    summary, frames = evaluate_modd2(case / "modd2", case / "modd2_predictions", method="M", palette="modd2")
+    result = evaluate("modd2", case / "modd2", case / "modd2_predictions", Modd2Options(method="M", palette="modd2"))
+    summary, frames = result.summary.scores, result.frames
     by_sequence = {}
     for f in frames:
         by_sequence.setdefault(f"seq{SEQUENCES.index(f.name.split('/')[0]) + 1:02d}", []).append((f.tp, f.fp, f.fn))
     assert by_sequence == OCTAVE_COUNTS
-    assert (summary["obstacles"]["overall"]["tp"], summary["obstacles"]["overall"]["fp"],
-            summary["obstacles"]["overall"]["fn"]) == (5, 15, 1)
+    assert (summary.obstacles.tp, summary.obstacles.fp, summary.obstacles.fn) == (5, 15, 1)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from wasr.evaluation.mods import evaluate_frame
 from wasr.evaluation.common import EvaluationError
-from wasr.evaluation.mods_dataset import evaluate_mods
+from wasr import ModsOptions, evaluate
 from wasr.imageio import ImageError, read_image, write_image
 
 # The public MODS toolkit (bborja/mods_evaluation, modb_evaluation.py at 8f9148b, run with
@@ -35,14 +35,15 @@ def case():
 
 
 def test_numbers_equal_the_mods_toolkit(case):
-    summary, frames = evaluate_mods(*case, palette="mods")
-    assert summary["frames"] == 18
-    edge = summary["water_edge"]
-    assert edge["error_px"] == 1 and edge["robustness"] == 1.0
-    assert round(100 * edge["overshoot"], 1) == 87.8 and round(100 * edge["undershoot"], 1) == 12.2
-    o, d = summary["obstacles"]["overall"], summary["obstacles"]["danger_zone"]
-    assert (o["tp"], o["fp"], o["fn"], round(100 * o["f1"], 1)) == (14, 19, 12, 47.5)
-    assert (d["tp"], d["fp"], d["fn"], round(100 * d["f1"], 1)) == (5, 18, 5, 30.3)
+    result = evaluate("mods", *case, ModsOptions(palette="mods"))
+    scores, frames = result.summary.scores, result.frames
+    assert scores.frames == 18
+    edge = scores.water_edge
+    assert edge.error_px == 1 and edge.robustness == 1.0
+    assert round(100 * edge.overshoot, 1) == 87.8 and round(100 * edge.undershoot, 1) == 12.2
+    o, d = scores.obstacles, scores.danger_zone
+    assert (o.tp, o.fp, o.fn, round(100 * o.f1, 1)) == (14, 19, 12, 47.5)
+    assert (d.tp, d.fp, d.fn, round(100 * d.f1, 1)) == (5, 18, 5, 30.3)
     # the toolkit records 0 for a frame without an annotated edge; here it is None (nothing to score)
     assert [0.0 if f.edge_error is None else round(f.edge_error, 6) for f in frames] == TOOLKIT_EDGE_ERRORS
     assert [f.edge_error is None for f in frames] == [f.edge_hits + f.edge_misses == 0 for f in frames]
@@ -51,16 +52,16 @@ def test_numbers_equal_the_mods_toolkit(case):
 
 def test_parallel_workers_and_label_pngs_give_the_same_numbers(case, tmp_path):
     dataset, predictions = case
-    serial, _ = evaluate_mods(dataset, predictions)  # palette detected from the colours
-    parallel, _ = evaluate_mods(dataset, predictions, workers=2)
-    assert parallel["obstacles"] == serial["obstacles"] and parallel["water_edge"] == serial["water_edge"]
+    serial = evaluate("mods", dataset, predictions).summary  # palette detected from the colours
+    parallel = evaluate("mods", dataset, predictions, ModsOptions(workers=2)).summary
+    assert parallel == serial
     colours = np.array([[0, 0, 0], [255, 0, 0], [0, 255, 0]])
     for path in predictions.rglob("*.png"):
         rgb = read_image(path)
         labels = np.argmax(np.all(rgb[:, :, None, :] == colours[None, None], axis=3), axis=2).astype(np.uint8)
         write_image(tmp_path / path.relative_to(predictions), labels)
-    as_labels, _ = evaluate_mods(dataset, tmp_path)
-    assert as_labels["obstacles"] == serial["obstacles"]
+    as_labels = evaluate("mods", dataset, tmp_path).summary
+    assert as_labels == serial
 
 
 def test_cli_writes_summary_csv_and_table(case, tmp_path):
@@ -89,9 +90,9 @@ def test_missing_predictions_are_counted_then_skipped_when_asked(case, tmp_path)
     for path in removed:
         path.unlink()
     with pytest.raises(EvaluationError, match=r"4 of 18 prediction files are missing, e.g.\n  .*00000000L.png"):
-        evaluate_mods(dataset, partial)
-    summary, _ = evaluate_mods(dataset, partial, missing="skip")
-    assert summary["frames"] == 14 and summary["missing_predictions"] == 4
+        evaluate("mods", dataset, partial)
+    summary = evaluate("mods", dataset, partial, ModsOptions(missing="skip")).summary
+    assert summary.scores.frames == 14 and summary.missing == 4
 
 
 def test_bad_inputs_are_named(case, tmp_path):
@@ -102,20 +103,20 @@ def test_bad_inputs_are_named(case, tmp_path):
         target = bad / path.relative_to(predictions)
         write_image(target, np.full((192, 256, 3), 77, np.uint8) if path == one else read_image(path))
     with pytest.raises(Exception, match="match no known palette"):
-        evaluate_mods(dataset, bad)
+        evaluate("mods", dataset, bad)
     write_image(bad / one.relative_to(predictions), np.zeros((100, 100), np.uint8))
     with pytest.raises(EvaluationError, match=r"the mask is 100x100 but the frame is 256x192"):
-        evaluate_mods(dataset, bad)
+        evaluate("mods", dataset, bad)
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "mods.json").write_text("{not json")
     with pytest.raises(EvaluationError, match="mods.json: not a MODS annotation file"):
-        evaluate_mods(broken, predictions)
+        evaluate("mods", broken, predictions)
     (broken / "mods.json").write_text('{"dataset": {"sequences": []}}')
     with pytest.raises(EvaluationError, match="lists no sequences"):
-        evaluate_mods(broken, predictions)
+        evaluate("mods", broken, predictions)
     with pytest.raises(EvaluationError, match="not a MODS folder"):
-        evaluate_mods(tmp_path / "nowhere", predictions)
+        evaluate("mods", tmp_path / "nowhere", predictions)
 
 
 def test_a_set_in_two_palettes_names_the_odd_file(case, tmp_path):
@@ -133,7 +134,7 @@ def test_a_set_in_two_palettes_names_the_odd_file(case, tmp_path):
     first = sorted((tmp_path / files[0].parent.name).glob("*.png"))[0]
     with pytest.raises(ImageError, match=rf"{files[-1].name}: its colours are the lars palette, but the set's "
                                               rf"are mods \(detected from {first}\)"):
-        evaluate_mods(dataset, tmp_path)
+        evaluate("mods", dataset, tmp_path)
 
 
 W, H = 120, 90
@@ -177,5 +178,5 @@ def test_a_perfect_prediction_scores_f1_one_and_no_edge_error(cells, edge_row):
 def test_the_fixture_generator_still_makes_a_scoreable_set(tmp_path):
     from mods_cases import make_mods_case
 
-    summary, _ = evaluate_mods(*make_mods_case(tmp_path, sequences=1, frames=2))
-    assert summary["frames"] == 2 and summary["water_edge"]["error_px"] >= 0
+    scores = evaluate("mods", *make_mods_case(tmp_path, sequences=1, frames=2)).summary.scores
+    assert scores.frames == 2 and scores.water_edge.error_px >= 0

@@ -42,7 +42,7 @@ def test_a_perfect_prediction_scores_every_obstacle_and_no_edge_error():
     assert score(pred, gt, edge_reference="corrected").edge_error == 0.0
     assert r.tp_danger == 2  # both boxes reach below the 15 m arc (row ~73)
     s = summarise([r])
-    assert s["obstacles"]["overall"]["f1"] == 1.0 and s["water_edge"]["robustness"] == 1.0
+    assert s.obstacles.f1 == 1.0 and s.water_edge.robustness == 1.0
 
 
 def test_an_all_water_prediction_misses_everything():

@@ -20,7 +20,7 @@ from wasr.evaluation.predictions import read_prediction
 from wasr.geometry.calibration import load_calibration
 from wasr.geometry.imu import ImuLog
 from wasr.imageio import read_mask
-from wasr.mods_format import read_mods_json
+from wasr.data.mods import read_mods_json
 from wasr.postprocess import postprocess
 
 # a cast of NaN or an overflow is a wrong number computed silently: it fails the test
@@ -93,7 +93,7 @@ def test_mods_frames_of_any_size_are_scored(frame, roll, pitch, exhaustive, fix)
     assert r.edge_error is None or r.edge_error >= 0
     assert (r.edge_error is None) == (r.edge_hits + r.edge_misses == 0)
     summary = mods.summarise([r])
-    assert summary["obstacles"]["overall"]["f1"] is None or 0 <= summary["obstacles"]["overall"]["f1"] <= 1
+    assert summary.obstacles.f1 is None or 0 <= summary.obstacles.f1 <= 1
 
 
 @FRAMES
@@ -132,7 +132,7 @@ def test_lars_frames_of_any_size_are_scored(frame):
     assert min(r.tp, r.fn, r.fp, r.we_correct) >= 0 and r.we_correct <= r.we_area
     assert (r.intersection <= r.union).all()
     summary = lars.summarise([r])
-    assert summary["segmentation"]["miou"] is None or 0 <= summary["segmentation"]["miou"] <= 1
+    assert summary.segmentation.miou is None or 0 <= summary.segmentation.miou <= 1
 
 
 @FRAMES

@@ -109,7 +109,7 @@ def test_the_demo_report_draws_no_bar_for_an_undefined_score(tmp_path):
     assert chart.count("<rect") == 1 and ">n/a</text>" in chart
     assert bar_chart({"synth01": {"WaSR": None}}, "F1", "F1").count("<rect") == 0
 
-    figures = {"frames": 2, "water_edge": {"error_px": None}, "obstacles": {"overall": {"f1": None}}}
+    figures = {"f1": None, "edge_px": None}  # a sequence's figures in demo.json
     row = {"model": "WaSR", "imu": "yes", "separation": "yes", "steps": 3, "edge_px": None, "robustness": None,
            "tp": 0, "fp": 0, "fn": 0, "f1": None, "f1_danger": None}
     record = {"settings": {"train_frames": 4, "train_size": [64, 48], "test_sequences": 1, "test_frames": 2,

@@ -11,8 +11,13 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "CheckpointError": "wasr.models",
     "Detector": "wasr.inference.detector",
+    "Evaluation": "wasr.evaluation.summary",
+    "LarsOptions": "wasr.evaluation.options",
+    "Modd2Options": "wasr.evaluation.options",
     "ModelConfig": "wasr.models",
+    "ModsOptions": "wasr.evaluation.options",
     "build_model": "wasr.models",
+    "evaluate": "wasr.evaluation.protocol",
     "export_onnx": "wasr.inference.export",
     "get_config": "wasr.models",
     "list_models": "wasr.models",

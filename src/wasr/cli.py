@@ -9,6 +9,7 @@ import typer
 from typer.core import TyperGroup
 
 from .errors import InputError, MissingPackage
+from .evaluation.options import OffsetSource, Palette, Protocol
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
 USER_ERRORS = (InputError, OSError)
@@ -139,8 +140,9 @@ def horizon(
     from rich.progress import Progress
 
     from .data.frames import FrameSource, read_frame_times
+    from .data.mods import read_mods_angles
     from .geometry import (ImuLog, Offsets, fixed_angles, load_calibration, logged_angles,
-                           mods_offsets, read_mods_angles, tabled_angles, write_horizon_masks)
+                           mods_offsets, tabled_angles, write_horizon_masks)
 
     given = [imu_log is not None, mods_json is not None, roll is not None or pitch is not None]
     if sum(given) != 1:
@@ -261,19 +263,21 @@ def train(
 
 @app.command()
 def evaluate(
-    protocol: str = typer.Option("mods", help="mods, modd2 or lars"),
+    protocol: Protocol = typer.Option(Protocol.MODS, help="the benchmark's protocol"),
     dataset: Path = typer.Option(..., help="MODS: the folder with mods.json; MODD2: with annotationsV2/; "
                                  "LaRS: a split folder (image_list.txt)"),
     predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; MODD2: seqNN/[METHOD/]<frame>_pred.png; "
                                      "LaRS: <frame>.png (colour or labels)"),
     out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go (an earlier "
                              "evaluation's files there are replaced)"),
-    palette: str = typer.Option("auto", help="auto, lars, mods or modd2 (colour PNGs); label PNGs need none"),
-    offsets: str = typer.Option("toolkit", help="IMU mounting offsets: toolkit (by seqNN), file (imu_offsets.json), none"),
-    mapping: Optional[Path] = typer.Option(None, help="sequence mapping file, '<folder> seqNN' lines (default: "
+    palette: Palette = typer.Option(Palette.AUTO, help="colours of colour PNGs (auto: detected; LaRS: its own); "
+                                    "label PNGs need none"),
+    offsets: Optional[OffsetSource] = typer.Option(None, show_default=False, help="MODS: IMU mounting offsets from "
+                                                   "the toolkit's table by seqNN (default), imu_offsets.json, or none"),
+    mapping: Optional[Path] = typer.Option(None, help="MODS: sequence mapping file, '<folder> seqNN' lines (default: "
                                            "DATASET/sequence_mapping.txt if there is one, else the MODS toolkit's "
                                            "table of its 94 sequences)"),
-    calibration: Optional[Path] = typer.Option(None, help="calibration folder (default: DATASET/calibration)"),
+    calibration: Optional[Path] = typer.Option(None, help="MODS: calibration folder (default: DATASET/calibration)"),
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
     corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
                                    "reference; MODD2: sky holes)"),
@@ -284,45 +288,26 @@ def evaluate(
     """Score predictions on a benchmark with the numbers its official toolkit gives."""
     from rich.progress import Progress
 
-    from .evaluation.common import EvaluationError
-    from .evaluation.lars import evaluate_lars
-    from .evaluation.modd2 import evaluate_modd2
-    from .evaluation.mods_dataset import evaluate_mods, frame_rows
-    from .evaluation.predictions import PALETTES
+    from .evaluation.options import options_for
+    from .evaluation.protocol import evaluate as run
     from .evaluation.report import table, write_report
-    from .imageio import ImageError
     from .outputs import OutputFolder
 
-    if protocol not in ("mods", "modd2", "lars"):
-        _fail(ValueError(f"--protocol {protocol!r}: choose mods, modd2 or lars"))
-    if palette not in ("auto", *PALETTES):
-        _fail(ValueError(f"--palette {palette!r}: choose auto, {', '.join(PALETTES)}"))
     existing = next(p for p in (out, *out.parents) if p.exists() or p == p.parent)
     if not existing.is_dir():  # found before the evaluation, not after it
         _fail(ValueError(f"--out {out}: {existing} is a file; give a folder for summary.json, frames.csv and "
                          "sequences.csv"))
-    fix = "corrected" if corrected else "toolkit"
-    missing = "skip" if skip_missing else "error"
-    try:
-        with OutputFolder(out, "evaluate", overwrite=True), Progress(transient=True) as bar:
-            task = bar.add_task(f"evaluating ({protocol})", total=None)
-            tick = lambda done, total: bar.update(task, completed=done, total=total)  # noqa: E731
-            if protocol == "mods":
-                summary, results = evaluate_mods(dataset, predictions, palette, offsets, mapping, calibration,
-                                                 missing=missing, workers=workers, horizon_test=fix, overshoot=fix,
-                                                 edge_reference=fix, progress=tick)
-            elif protocol == "modd2":
-                summary, results = evaluate_modd2(dataset, predictions, method, palette, rectified, missing,
-                                                  "enclosed" if corrected else "toolkit", workers, progress=tick)
-            else:
-                summary, results = evaluate_lars(dataset, predictions, "lars" if palette == "auto" else palette,
-                                                 missing=missing, workers=workers, progress=tick)
-            paths = write_report(summary, frame_rows(results), out)
-    except (EvaluationError, ImageError, FileNotFoundError, ValueError) as e:
-        _fail(e)
-    typer.echo(table(summary))
-    if summary.get("missing_predictions"):
-        typer.echo(f"{summary['missing_predictions']} frames had no prediction and were not scored")
+    options = options_for(protocol, corrected, palette=palette, offsets=offsets, mapping=mapping,
+                          calibration=calibration, missing="skip" if skip_missing else None, workers=workers,
+                          method=method, rectified=rectified)
+    with OutputFolder(out, "evaluate", overwrite=True), Progress(transient=True) as bar:
+        task = bar.add_task(f"evaluating ({protocol.value})", total=None)
+        result = run(protocol, dataset, predictions, options,
+                     progress=lambda done, total: bar.update(task, completed=done, total=total))
+        paths = write_report(result, out)
+    typer.echo(table(result.summary))
+    if result.summary.missing:
+        typer.echo(f"{result.summary.missing} frames had no prediction and were not scored")
     typer.echo(f"wrote {paths['summary']}, " + ", ".join(p.name for key, p in paths.items() if key != "summary"))
 
 

@@ -106,6 +106,6 @@ def scored_overlay(image: np.ndarray, labels: np.ndarray, scene, tp, fp, fn) -> 
 
 def colour_labels(labels: np.ndarray, palette: str) -> np.ndarray:
     """Class ids as an RGB mask in one of the evaluation palettes (lars, mods, modd2)."""
-    from .evaluation.predictions import PALETTES
+    from .palettes import PALETTES
 
     return np.array(PALETTES[palette], np.uint8)[np.minimum(labels, 2)]

@@ -14,9 +14,9 @@ import numpy as np
 
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
-from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from ..errors import InputError
 from ..files import inside
+from .mods import ModsLayout
 
 IGNORE_INDEX = 255
 
@@ -163,62 +163,45 @@ class LaRS:
 
 
 class MODS:
-    """The MODS benchmark: ``mods.json``, ``dextr_coverage.json``, ``sequences/<seq>/frames|imus``.
+    """The MODS benchmark (:class:`~wasr.data.mods.ModsLayout`), every frame's files checked.
 
     Items carry the raw IMU ``roll``/``pitch``, the ``obstacles`` and the ``water_edges``
-    (0-based N x 2 arrays of the last land row; MODS stores 1-based vertices), the sequence folder and its
-    calibration (``calibration-<prefix>.yaml`` in ``calibration_dir``, by default
-    ``root/calibration``).
+    (0-based N x 2 arrays of the last land row; MODS stores 1-based vertices), the sequence
+    folder and its calibration (``calibration-<prefix>.yaml`` in ``calibration_dir``, by
+    default ``root/calibration``).
     """
 
     def __init__(self, root, calibration_dir=None):
-        self.root = Path(root)
-        path = self.root / "mods.json"
-        if not path.is_file():
-            raise DatasetError(f"{self.root}: not a MODS folder (no mods.json)")
-        self.sequences = read_mods_json(path, DatasetError)
-        coverage_path = self.root / "dextr_coverage.json"
-        self.coverage = read_coverage(coverage_path, self.sequences, DatasetError) if coverage_path.is_file() else None
-        self.calibration_dir = Path(calibration_dir) if calibration_dir else self.root / "calibration"
-        self.index = []
+        self.layout = ModsLayout(root, calibration_dir, DatasetError)
         self.calibrations = {}
-        for s, seq in enumerate(self.sequences):
-            folder = sequence_folder(seq)
-            frames_dir = self.root / "sequences" / folder / "frames"
-            if not frames_dir.is_dir():
-                raise DatasetError(f"{frames_dir}: sequence folder listed in mods.json is missing")
-            missing = [f["image_file_name"] for f in seq["frames"] if not (frames_dir / f["image_file_name"]).is_file()]
+        for seq in self.layout.sequences:
+            if not seq.frames_dir.is_dir():
+                raise DatasetError(f"{seq.frames_dir}: sequence folder listed in mods.json is missing")
+            missing = [f.image.name for f in seq.frames if not f.image.is_file()]
             if missing:
-                raise DatasetError(f"{frames_dir}: {len(missing)} frames listed in mods.json are missing, "
+                raise DatasetError(f"{seq.frames_dir}: {len(missing)} frames listed in mods.json are missing, "
                                    f"e.g. {missing[0]}")
-            calibration = self.calibration_dir / f"calibration-{folder.split('-')[0]}.yaml"
-            if not calibration.is_file():
-                raise DatasetError(f"{calibration}: calibration of sequence {folder} not found "
+            if not seq.calibration.is_file():
+                raise DatasetError(f"{seq.calibration}: calibration of sequence {seq.folder} not found "
                                    "(give the calibration folder)")
-            self.calibrations[folder] = load_calibration(calibration)
-            self.index.extend((s, i) for i in range(len(seq["frames"])))
+            self.calibrations[seq.folder] = load_calibration(seq.calibration)
+        self.frames = self.layout.frames
 
     def __len__(self) -> int:
-        return len(self.index)
+        return len(self.frames)
 
     def __getitem__(self, index: int) -> dict:
-        s, i = self.index[index]
-        seq = self.sequences[s]
-        frame = seq["frames"][i]
-        folder = sequence_folder(seq)
-        stem = Path(frame["image_file_name"]).stem
-        image = read_image(self.root / "sequences" / folder / "frames" / frame["image_file_name"])
-        imu_path = self.root / "sequences" / folder / "imus" / f"{stem}.png"
+        frame = self.frames[index]
+        image = read_image(frame.image)
         return {
-            "name": stem, "sequence": folder, "image": image, "labels": None,
-            "imu": _imu(imu_path, image.shape[:2]) if imu_path.is_file() else None,
-            "roll": frame["roll"], "pitch": frame["pitch"],
-            "exhaustive": bool(frame.get("exhaustive", 1)) and bool(seq.get("exhaustive", 1)),
-            "obstacles": frame["obstacles"],
-            "coverage": self.coverage[s][i] if self.coverage else None,
+            "name": frame.name, "sequence": frame.sequence, "image": image, "labels": None,
+            "imu": _imu(frame.imu, image.shape[:2]) if frame.imu.is_file() else None,
+            "roll": frame.roll, "pitch": frame.pitch, "exhaustive": frame.exhaustive,
+            "obstacles": frame.annotation.get("obstacles", []),
+            "coverage": self.layout.coverage_of(frame),
             "water_edges": [np.stack([np.asarray(e["x_axis"], float), np.asarray(e["y_axis"], float)], 1) - 1
-                            for e in frame["water_edges"] if len(e["x_axis"])],
-            "calibration": self.calibrations[folder],
+                            for e in frame.annotation.get("water_edges", []) if len(e["x_axis"])],
+            "calibration": self.calibrations[frame.sequence],
         }
 
 

@@ -108,8 +108,10 @@ def read_curves(metrics_csv: Path) -> dict[str, list[tuple[float, float]]]:
     return curves
 
 
-def _predict_and_score(detector, mods: Path, out: Path, name: str, workers: int) -> dict:
-    from ..evaluation.mods_dataset import evaluate_mods, frame_rows
+def _predict_and_score(detector, mods: Path, out: Path, name: str, workers: int):
+    """Predict the test set with ``detector`` and score it with the MODS protocol: its :class:`Evaluation`."""
+    from ..evaluation.options import ModsOptions
+    from ..evaluation.protocol import evaluate
     from ..evaluation.report import write_report
     from ..inference.predict import predict_mods
 
@@ -117,32 +119,42 @@ def _predict_and_score(detector, mods: Path, out: Path, name: str, workers: int)
     run = predict_mods(detector, mods, predictions)
     if run.failed:
         raise RuntimeError(f"predicting {mods} failed on {len(run.failed)} frames: {run.failed[0]}")
-    summary, frames = evaluate_mods(mods, predictions, palette="mods", workers=workers)
-    write_report(summary, frame_rows(frames), out / "evaluation" / name)
-    return {"summary": summary, "frames": frames, "backend": detector.backend}
+    evaluation = evaluate("mods", mods, predictions, ModsOptions(palette="mods", workers=workers))
+    write_report(evaluation, out / "evaluation" / name)
+    return evaluation
 
 
-def _row(name: str, scored: dict, extra: dict) -> dict:
-    s = scored["summary"]
-    edge, overall, danger = s["water_edge"], s["obstacles"]["overall"], s["obstacles"]["danger_zone"]
-    return {"model": name, **extra, "edge_px": edge["error_px"], "robustness": edge["robustness"],
-            "overshoot": edge["overshoot"], "undershoot": edge["undershoot"], "tp": overall["tp"],
-            "fp": overall["fp"], "fn": overall["fn"], "f1": overall["f1"], "f1_danger": danger["f1"],
-            "backend": scored["backend"]}
+def _row(name: str, evaluation, backend: str, extra: dict) -> dict:
+    """One line of the report's table, from a MODS evaluation."""
+    s = evaluation.summary.scores
+    edge = s.water_edge
+    return {"model": name, **extra, "edge_px": edge.error_px, "robustness": edge.robustness,
+            "overshoot": edge.overshoot, "undershoot": edge.undershoot, "tp": s.obstacles.tp,
+            "fp": s.obstacles.fp, "fn": s.obstacles.fn, "f1": s.obstacles.f1, "f1_danger": s.danger_zone.f1,
+            "backend": backend}
+
+
+def _per_sequence(evaluation) -> dict[str, dict]:
+    """{sequence: the figures the report shows for it}: obstacle F1 and water-edge error."""
+    return {name: {"f1": scores.obstacles.f1, "edge_px": scores.water_edge.error_px}
+            for name, scores in evaluation.summary.sequences.items()}
 
 
 def _gallery(mods: Path, predictions: Path, frames: list, count: int, folder: Path) -> list[dict]:
     """Test frames with the prediction, its water edge and the scored boxes (TP green, FP orange, FN red)."""
+    from ..data.mods import ModsLayout
     from ..evaluation.predictions import read_prediction
     from ..imageio import read_image, write_image
     from ..postprocess import postprocess
     from ..viz import scored_overlay
 
+    layout = {(f.sequence, f.name): f for f in ModsLayout(mods, coverage=False).frames}
     picked = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(count, len(frames)))]
     items = []
     for r in picked:
-        image = read_image(mods / "sequences" / r.sequence / "frames" / f"{r.name}.jpg")
-        labels = read_prediction(predictions / r.sequence / f"{r.name}.png", "mods")
+        frame = layout[r.sequence, r.name]
+        image = read_image(frame.image)
+        labels = read_prediction(frame.prediction(predictions), "mods")
         picture = scored_overlay(image, labels, postprocess(labels),
                                  [o["bbox"] for o in r.tp_boxes], [b["bbox"] for b in r.fp_boxes],
                                  [o["bbox"] for o in r.fn_boxes])
@@ -211,9 +223,9 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
 
     say("[2/6] scoring an untrained model on the test set (the floor the trained one must clear)")
     torch.manual_seed(settings.seed)
-    untrained = _predict_and_score(Detector(MODEL, backend="auto", size=settings.train_size), mods, out,
-                                   "untrained", workers)
-    rows = [_row("untrained", untrained, {"imu": True, "separation": True, "steps": 0})]
+    detector = Detector(MODEL, backend="auto", size=settings.train_size)
+    untrained = _predict_and_score(detector, mods, out, "untrained", workers)
+    rows = [_row("untrained", untrained, detector.backend, {"imu": True, "separation": True, "steps": 0})]
     stage("untrained")
 
     variants = list(VARIANTS) if settings.ablation else ["WaSR"]
@@ -232,14 +244,14 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
         say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
         scored = _predict_and_score(detector, mods, out, variant, workers)
         trained[variant] = {"detector": detector, "scored": scored, "curves": curves, "seconds": seconds}
-        rows.append(_row(variant, scored, {"imu": VARIANTS[variant]["imu"],
+        rows.append(_row(variant, scored, detector.backend, {"imu": VARIANTS[variant]["imu"],
                                            "separation": VARIANTS[variant]["separation_weight"] > 0,
                                            "steps": result.steps}))
     stage("training and scoring")
 
     say("[5/6] drawing the gallery and running the model on real frames")
     main = trained["WaSR"]
-    gallery = _gallery(mods, out / "predictions" / "WaSR", main["scored"]["frames"], settings.gallery,
+    gallery = _gallery(mods, out / "predictions" / "WaSR", main["scored"].frames, settings.gallery,
                        out / "gallery")
     samples = _samples(main["detector"], settings.samples, out / "samples")
     if "skipped" in samples:
@@ -253,8 +265,8 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
         "rows": rows,
         "curves": {v: t["curves"] for v, t in trained.items()},
         "train_seconds": {v: t["seconds"] for v, t in trained.items()},
-        "sequences": {"untrained": untrained["summary"]["sequences"],
-                      **{v: t["scored"]["summary"]["sequences"] for v, t in trained.items()}},
+        "sequences": {"untrained": _per_sequence(untrained),
+                      **{v: _per_sequence(t["scored"]) for v, t in trained.items()}},
         "gallery": gallery,
         "samples": samples,
         "timings": timings,

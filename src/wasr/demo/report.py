@@ -68,14 +68,14 @@ def render(record: dict, out: Path) -> str:
     names = list(next(iter(sequences.values())))
     per_seq = _table(["sequence"] + [f"{m} {what}" for m in sequences for what in ("F1", "edge px")],
                      [[name] + [text for m in sequences for text in (
-                         _cell("{:.1%}", sequences[m][name]["obstacles"]["overall"]["f1"]),
-                         _cell("{:.1f}", sequences[m][name]["water_edge"]["error_px"]))] for name in names])
+                         _cell("{:.1%}", sequences[m][name]["f1"]),
+                         _cell("{:.1f}", sequences[m][name]["edge_px"]))] for name in names])
     short = {name: name.split("-")[0] for name in names}  # MODS folders: <name>-<first>-<last>
     if len(set(short.values())) < len(names):
         short = {name: name for name in names}
-    f1_bars = bar_chart({short[name]: {m: sequences[m][name]["obstacles"]["overall"]["f1"] for m in sequences}
+    f1_bars = bar_chart({short[name]: {m: sequences[m][name]["f1"] for m in sequences}
                          for name in names}, "obstacle F1 per sequence", "F1")
-    edge_bars = bar_chart({short[name]: {m: sequences[m][name]["water_edge"]["error_px"] for m in sequences}
+    edge_bars = bar_chart({short[name]: {m: sequences[m][name]["edge_px"] for m in sequences}
                            for name in names}, "water-edge error per sequence", "px")
     gallery = _figures(record["gallery"], out, lambda i: escape(
         f"{i['sequence']} / {i['frame']}: TP {i['tp']}, FP {i['fp']}, FN {i['fn']}, "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..data.mods import ANNOTATIONS
 from ..errors import InputError
 
 
@@ -24,7 +25,7 @@ def f1_score(tp: int, fp: int, fn: int) -> float | None:
 
 
 #: What marks each protocol's dataset folder, to tell a user who gave the wrong one.
-LAYOUTS = {"mods": "mods.json", "lars": "image_list.txt", "modd2": "annotationsV2"}
+LAYOUTS = {"mods": ANNOTATIONS, "lars": "image_list.txt", "modd2": "annotationsV2"}
 
 
 def not_a_dataset(root: Path, protocol: str, missing: str) -> EvaluationError:
@@ -82,8 +83,8 @@ def run_frames(score, tasks: list, workers: int = 1, progress=None) -> list:
 
 
 def group_by(results: list, key, summarise) -> dict:
-    """{group: summarise(its results) without the "protocol" entry}, groups in first-seen order."""
+    """{group: summarise(its results)}, groups in first-seen order."""
     groups: dict = {}
     for r in results:
         groups.setdefault(key(r), []).append(r)
-    return {name: {k: v for k, v in summarise(members).items() if k != "protocol"} for name, members in groups.items()}
+    return {name: summarise(members) for name, members in groups.items()}

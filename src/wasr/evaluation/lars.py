@@ -19,8 +19,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .options import LarsOptions
+    from .summary import Evaluation, LarsScores
 
 OBSTACLE, WATER, SKY, IGNORE = 0, 1, 2, 255
 STATIC_OBSTACLE = 1
@@ -110,37 +115,33 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
                      int(fp_mask.sum()), int(water_inner.sum()))
 
 
-def summarise(frames: list[LarsFrame]) -> dict:
+def summarise(frames: list[LarsFrame]) -> LarsScores:
     """The evaluator's totals; IoU, F1 and Q as fractions (the evaluator prints percentages).
 
     A figure with nothing to measure is None: a class IoU with an empty union (mIoU is the
     mean of the others), precision, recall and F1 without obstacles annotated or predicted,
     water-edge accuracy without a water edge, and Q when mIoU or F1 is None."""
-    from .common import f1_score, ratio
+    from .common import ratio
+    from .summary import Detections, LarsEdge, LarsScores, Segmentation
 
     intersection = sum(f.intersection for f in frames)
     union = sum(f.union for f in frames)
     iou = {name: ratio(float(intersection[c]), float(union[c])) for c, name in enumerate(("obstacle", "water", "sky"))}
     defined = [v for v in iou.values() if v is not None]
     miou = float(np.mean(defined)) if defined else None
-    tp, fn, fp = (sum(getattr(f, k) for f in frames) for k in ("tp", "fn", "fp"))
-    f1 = f1_score(tp, fp, fn)
-    return {
-        "protocol": "lars",
-        "frames": len(frames),
-        "segmentation": {"miou": miou, "iou": iou, "q": None if miou is None or f1 is None else miou * f1},
-        "water_edge": {"accuracy": ratio(sum(f.we_correct for f in frames), sum(f.we_area for f in frames))},
-        "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1, "precision": ratio(tp, tp + fp),
-                                  "recall": ratio(tp, tp + fn)},
-                      "fp_water_share": ratio(sum(f.fp_area for f in frames), sum(f.water_area for f in frames))},
-    }
+    detections = Detections(*(sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn")))
+    f1 = detections.f1
+    return LarsScores(len(frames), Segmentation(iou, miou, None if miou is None or f1 is None else miou * f1),
+                      LarsEdge(ratio(sum(f.we_correct for f in frames), sum(f.we_area for f in frames))),
+                      detections, ratio(sum(f.fp_area for f in frames), sum(f.water_area for f in frames)))
 
 
-def _score(task) -> LarsFrame:
+def _score(task: tuple, root: Path, palette: str) -> LarsFrame:
+    """``task``: (frame name, prediction file, its segments_info)."""
     from ..imageio import read_image, read_mask
     from .predictions import read_prediction
 
-    root, prediction, segments, name, palette = task
+    name, prediction, segments = task
     semantic = read_mask(root / "semantic_masks" / f"{name}.png")
     panoptic = read_image(root / "panoptic_masks" / f"{name}.png")
     return evaluate_frame(read_prediction(prediction, palette, outside="wrong"), semantic, panoptic, segments, name)
@@ -186,11 +187,15 @@ def read_panoptic_annotations(path: Path) -> dict[str, list[dict]]:
     return annotations
 
 
-def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "error", workers: int = 1,
-                  progress=None) -> tuple[dict, list[LarsFrame]]:
-    """Score ``predictions/<name>.png`` against a LaRS split folder; (summary, frames)."""
+def evaluate_lars(dataset, predictions, options: LarsOptions, progress=None) -> Evaluation:
+    """Score ``predictions/<name>.png`` against a LaRS split folder: what
+    :func:`wasr.evaluation.evaluate` runs for ``"lars"``."""
+    from functools import partial
+
     from ..data.datasets import read_image_list
     from .common import EvaluationError, check_missing, not_a_dataset, run_frames
+    from .options import Protocol
+    from .summary import Evaluation, Summary
 
     root, predictions = Path(dataset), Path(predictions)
     listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
@@ -201,12 +206,10 @@ def evaluate_lars(dataset, predictions, palette: str = "lars", missing: str = "e
     frames_list = read_image_list(listed)
     present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
     absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
-    check_missing(absent, len(present), missing, predictions)
+    check_missing(absent, len(present), options.missing.value, predictions)
     unannotated = [n for n in present if n not in annotations]
     if unannotated:
         raise EvaluationError(f"{annotations_path}: no panoptic annotation for {unannotated[0]}")
-    tasks = [(root, predictions / f"{n}.png", annotations[n], n, palette) for n in present]
-    results = run_frames(_score, tasks, workers, progress)
-    summary = summarise(results)
-    summary["missing_predictions"] = len(absent)
-    return summary, results
+    tasks = [(n, predictions / f"{n}.png", annotations[n]) for n in present]
+    results = run_frames(partial(_score, root=root, palette=options.palette.value), tasks, options.workers, progress)
+    return Evaluation(Summary(Protocol.LARS, summarise(results), {}, len(absent)), results)

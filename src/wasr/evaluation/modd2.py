@@ -19,11 +19,16 @@ sky that touches no border.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..masks import border_regions, clean_specks, components, diagonal_fill, largest_component, polygon_mask
 from ..postprocess import merge_boxes
+
+if TYPE_CHECKING:
+    from .options import Modd2Options
+    from .summary import Evaluation, Modd2Scores
 
 MIN_OVERLAP = 0.15
 AREA_THRESHOLD = 25
@@ -270,17 +275,16 @@ def _match(detections, gts, large, segmentation, gt_mask):
     return tp, assigned_gt, assigned_det
 
 
-def summarise(frames: list[Modd2Frame], height: int = FULL_SIZE[1]) -> dict:
+def summarise(frames: list[Modd2Frame], height: int = FULL_SIZE[1]) -> Modd2Scores:
     """mu_edg (std) in pixels, TP, FP, FN and F, as the MODD2 script prints them (F as a fraction);
     F is None with TP + FP + FN = 0, the std None for fewer than two frames."""
-    from .common import f1_score
+    from .summary import Detections, Modd2Edge, Modd2Scores
 
     rmse = np.array([f.rmse for f in frames])
     tp, fp, fn = (sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn"))
-    return {"protocol": "modd2", "frames": len(frames),
-            "water_edge": {"error_px": float(rmse.mean() * height) if len(rmse) else None,
-                           "std_px": float(rmse.std(ddof=1) * height) if len(rmse) > 1 else None},
-            "obstacles": {"overall": {"tp": tp, "fp": fp, "fn": fn, "f1": f1_score(tp, fp, fn)}}}
+    edge = Modd2Edge(float(rmse.mean() * height) if len(rmse) else None,
+                     float(rmse.std(ddof=1) * height) if len(rmse) > 1 else None)
+    return Modd2Scores(len(frames), edge, Detections(tp, fp, fn))
 
 
 #: The 28 MODD2 sequences in the toolkit's order (get_seq_details.m): seqNN is the 1-based index.
@@ -319,29 +323,33 @@ def read_annotation(path) -> tuple[np.ndarray, np.ndarray]:
     return edge, obstacles
 
 
-def _score(task) -> Modd2Frame:
+def _score(task: tuple, palette: tuple, sky_holes: str) -> Modd2Frame:
+    """``task``: (sequence, annotation .mat, prediction, boat mask or None); ``palette``: (name, the
+    file it was detected from), :func:`set_palette`'s answer for the set."""
     from ..imageio import read_mask
     from .predictions import read_prediction
 
-    sequence, mat, prediction, boat, (palette, detected_from), sky_holes = task
+    sequence, mat, prediction, boat = task
     edge, obstacles = read_annotation(mat)
-    return evaluate_frame(read_prediction(prediction, palette, detected_from=detected_from), edge, obstacles,
+    return evaluate_frame(read_prediction(prediction, palette[0], detected_from=palette[1]), edge, obstacles,
                           boat_mask=read_mask(boat) if boat else None, name=f"{sequence}/{mat.stem}",
                           sky_holes=sky_holes)
 
 
-def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str = "auto", rectified: bool = False,
-                   missing: str = "error", sky_holes: str = "toolkit", workers: int = 1,
-                   progress=None) -> tuple[dict, list[Modd2Frame]]:
-    """Score ``predictions/seqNN[/method]/%08dL_pred.png`` against MODD2 ``annotationsV2`` (or ``_rectified``)."""
+def evaluate_modd2(dataset, predictions, options: Modd2Options, progress=None) -> Evaluation:
+    """Score ``predictions/seqNN[/method]/%08dL_pred.png`` against MODD2 ``annotationsV2`` (or
+    ``_rectified``): what :func:`wasr.evaluation.evaluate` runs for ``"modd2"``."""
+    from functools import partial
     from pathlib import Path
 
     from ..files import inside
     from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
+    from .options import Protocol
     from .predictions import set_palette
+    from .summary import Evaluation, Summary
 
     root, predictions = Path(dataset), Path(predictions)
-    annotations = root / ("annotationsV2_rectified" if rectified else "annotationsV2")
+    annotations = root / ("annotationsV2_rectified" if options.rectified else "annotationsV2")
     if not annotations.is_dir():
         raise not_a_dataset(root, "modd2", f"{annotations.name}/")
     tasks, absent = [], []
@@ -349,7 +357,9 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
         truth = annotations / sequence / "ground_truth"
         if not truth.is_dir():
             continue
-        folder = inside(predictions, f"seq{number:02d}/{method}", "method") if method else predictions / f"seq{number:02d}"
+        folder = predictions / f"seq{number:02d}"
+        if options.method:
+            folder = inside(predictions, f"seq{number:02d}/{options.method}", "method")
         boat = root / "USV_parts_masks" / f"{sequence.split('-')[0]}_L.png"
         for mat in sorted(truth.glob("*.mat")):
             prediction = folder / f"{mat.stem}_pred.png"
@@ -359,10 +369,10 @@ def evaluate_modd2(dataset, predictions, method: str | None = None, palette: str
                 absent.append(prediction)
     if not tasks and not absent:
         raise EvaluationError(f"{annotations}: no ground-truth .mat files of the MODD2 sequences")
-    check_missing(absent, len(tasks), missing, predictions)
-    colours = set_palette((t[2] for t in tasks), palette)  # once per set; each frame is checked against it
-    results = run_frames(_score, [(*t, colours, sky_holes) for t in tasks], workers, progress)
-    summary = summarise(results)
-    summary["missing_predictions"] = len(absent)
-    summary["sequences"] = group_by(results, lambda r: r.name.split("/")[0], summarise)
-    return summary, results
+    check_missing(absent, len(tasks), options.missing.value, predictions)
+    palette = set_palette((t[2] for t in tasks), options.palette.value)  # once; each frame checked against it
+    results = run_frames(partial(_score, palette=palette, sky_holes=options.sky_holes.value), tasks,
+                         options.workers, progress)
+    summary = Summary(Protocol.MODD2, summarise(results), group_by(results, lambda r: r.name.split("/")[0],
+                                                                   summarise), len(absent))
+    return Evaluation(summary, results)

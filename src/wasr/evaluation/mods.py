@@ -24,7 +24,8 @@ import numpy as np
 
 from ..geometry import danger_zone_mask
 from ..masks import column_starts, components, morph, morph_starts, polygon_mask
-from .common import EvaluationError, f1_score, ratio
+from .common import EvaluationError, ratio
+from .summary import Detections, ModsEdge, ModsScores
 
 MIN_OVERLAP = 0.5
 AREA_THRESHOLD = 25
@@ -395,7 +396,7 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
                        len(tp), fps, len(fn), len(tp_d), fps_d, len(fn_d), tp, fp_boxes, fn)
 
 
-def summarise(frames: list[FrameResult]) -> dict:
+def summarise(frames: list[FrameResult]) -> ModsScores:
     """The toolkit's totals: edge error (ceil of the mean per-frame error), robustness,
     over/undershoot shares, TP/FP/FN and F1 overall and inside the danger zone.
 
@@ -406,20 +407,11 @@ def summarise(frames: list[FrameResult]) -> dict:
     under = sum(f.undershoot_px for f in frames)
     hits = sum(f.edge_hits for f in frames)
     misses = sum(f.edge_misses for f in frames)
-    totals = {k: sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn", "tp_danger", "fp_danger", "fn_danger")}
     errors = [f.edge_error for f in frames]
     mean_error = (float(np.mean([0.0 if e is None else e for e in errors]))
                   if any(e is not None for e in errors) else None)
-    return {
-        "protocol": "mods",
-        "frames": len(frames),
-        "water_edge": {"error_px": None if mean_error is None else float(np.ceil(mean_error)),
-                       "mean_error_px": mean_error, "robustness": ratio(hits, hits + misses),
-                       "overshoot": ratio(over, over + under), "undershoot": ratio(under, over + under)},
-        "obstacles": {
-            "overall": {"tp": totals["tp"], "fp": totals["fp"], "fn": totals["fn"],
-                        "f1": f1_score(totals["tp"], totals["fp"], totals["fn"])},
-            "danger_zone": {"tp": totals["tp_danger"], "fp": totals["fp_danger"], "fn": totals["fn_danger"],
-                            "f1": f1_score(totals["tp_danger"], totals["fp_danger"], totals["fn_danger"])},
-        },
-    }
+    edge = ModsEdge(None if mean_error is None else float(np.ceil(mean_error)), mean_error,
+                    ratio(hits, hits + misses), ratio(over, over + under), ratio(under, over + under))
+    total = {k: sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn", "tp_danger", "fp_danger", "fn_danger")}
+    return ModsScores(len(frames), edge, Detections(total["tp"], total["fp"], total["fn"]),
+                      Detections(total["tp_danger"], total["fp_danger"], total["fn_danger"]))

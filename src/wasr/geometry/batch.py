@@ -35,7 +35,7 @@ def logged_angles(log: ImuLog, clock_offset_s: float = 0.0) -> AngleSource:
 
 
 def tabled_angles(table: dict[str, tuple[float, float]], source: str = "the angle table") -> AngleSource:
-    """Angles looked up by frame name, e.g. one sequence of :func:`read_mods_angles`."""
+    """Angles looked up by frame name, e.g. one sequence of :func:`wasr.data.mods.read_mods_angles`."""
     def angles(frame: Frame) -> tuple[float, float]:
         if frame.name not in table:
             raise ImuError(f"{source}: no roll/pitch for frame {frame.name}")

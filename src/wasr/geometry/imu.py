@@ -1,4 +1,6 @@
-"""IMU readings: roll and pitch per frame from MODS ``mods.json`` or from a CSV log.
+"""IMU readings: roll and pitch from a CSV log, and the MODS toolkit's mounting offsets.
+
+(MODS's own per-frame angles are in its ``mods.json``: :func:`wasr.data.mods.read_mods_angles`.)
 
 Angles go out in degrees, with the rig's mounting offsets subtracted (``angle - offset``,
 as the MODS toolkit does before it draws the danger zone).
@@ -13,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mods_format import read_mods_json, sequence_folder
 from ..errors import InputError
 
 #: Camera-IMU mounting offsets (pitch, roll) in radians for MODS sequences by their
@@ -28,10 +29,6 @@ MODS_MOUNTING_OFFSETS_RAD = (
     (66, 67, -0.063, 0.039),
     (68, 10_000, -0.063, 0.059),
 )
-
-
-#: The MODS toolkit's sequence mapping (sequence folder -> seqNN), beside this module.
-TOOLKIT_MAPPING = "mods_sequence_mapping.txt"
 
 
 class ImuError(InputError):
@@ -49,50 +46,13 @@ class Offsets:
         return roll - self.roll, pitch - self.pitch
 
 
-def read_sequence_mapping(path) -> dict[str, int]:
-    """``<folder> seqNN`` lines -> {folder: NN}, the MODS toolkit's sequence mapping format
-    (blank lines and ``#`` comments skipped); any other line is an error naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: sequence mapping not found")
-    mapping = {}
-    for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
-        parts = line.split()
-        if not parts or parts[0].startswith("#"):
-            continue
-        if len(parts) != 2 or not (parts[1].startswith("seq") and parts[1][3:].isdigit() and int(parts[1][3:]) >= 1):
-            raise ImuError(f"{path}, line {number}: expected '<sequence folder> seqNN', got {line.strip()!r}")
-        if parts[0] in mapping:
-            raise ImuError(f"{path}, line {number}: sequence {parts[0]} is mapped twice")
-        mapping[parts[0]] = int(parts[1][3:])
-    if not mapping:
-        raise ImuError(f"{path}: the sequence mapping has no '<sequence folder> seqNN' lines")
-    return mapping
-
-
-def toolkit_sequence_mapping() -> dict[str, int]:
-    """The MODS toolkit's sequence mapping of the 94 MODS sequences (gt_data/sequence_mapping.txt of
-    bborja/mods_evaluation), carried in this package: the dataset itself has none."""
-    from importlib.resources import as_file, files
-
-    with as_file(files(__package__) / TOOLKIT_MAPPING) as path:
-        return read_sequence_mapping(path)
-
-
 def mods_offsets(sequence_number: int) -> Offsets:
-    """The MODS toolkit's mounting offsets for sequence ``seqNN`` (its sequence mapping)."""
+    """The MODS toolkit's mounting offsets for sequence ``seqNN`` (its sequence mapping,
+    :meth:`wasr.data.mods.ModsLayout.sequence_numbers`)."""
     for first, last, pitch, roll in MODS_MOUNTING_OFFSETS_RAD:
         if first <= sequence_number <= last:
             return Offsets(roll=math.degrees(roll), pitch=math.degrees(pitch))
     raise ValueError(f"MODS sequence numbers start at 1, got {sequence_number}")
-
-
-def read_mods_angles(path) -> dict[str, dict[str, tuple[float, float]]]:
-    """Raw (roll, pitch) in degrees from ``mods.json``: {sequence folder: {frame stem: angles}}."""
-    return {sequence_folder(seq, path, ImuError): {Path(frame["image_file_name"]).stem:
-                                                   (float(frame["roll"]), float(frame["pitch"]))
-                                                   for frame in seq["frames"]}
-            for seq in read_mods_json(path, ImuError)}
 
 
 class ImuLog:

@@ -23,7 +23,7 @@ from pathlib import Path
 from .. import __version__
 from ..data.frames import IMAGE_SUFFIXES, VIDEO_SUFFIXES, Frame, FrameSource, frame_time
 from ..errors import InputError
-from ..files import inside, write_bytes_atomic
+from ..files import write_bytes_atomic
 from ..imageio import ImageError, read_image, read_mask, write_image
 from ..outputs import OutputFolder
 from ..viz import colour_labels, detection_overlay
@@ -138,29 +138,21 @@ def _predict_files(detector, root, files, out, palette, overlay, horizons, frame
 def predict_mods(detector: Detector, dataset, out, overwrite: bool = False, progress=None) -> PredictRun:
     """Predictions for a MODS folder as ``wasr evaluate --protocol mods`` reads them:
     ``out/<sequence>/<frame>.png`` in the MODS palette, horizon masks from ``imus/``."""
-    from ..mods_format import read_mods_json, sequence_folder
+    from ..data.mods import ModsLayout
 
-    root, out = Path(dataset), Path(out)
-    annotations = root / "mods.json"
-    frames = []
-    for number, seq in enumerate(read_mods_json(annotations), start=1):
-        folder = sequence_folder(seq)
-        for f in seq["frames"]:
-            file = inside(root / "sequences" / folder / "frames", f["image_file_name"],
-                          f"{annotations}, sequence {number}: image_file_name")
-            frames.append((folder, file))
-    settings = run_settings(detector, root, layout="mods", palette="mods")
+    frames = ModsLayout(dataset, coverage=False).frames  # every entry checked before anything is written
+    out = Path(out)
+    settings = run_settings(detector, dataset, layout="mods", palette="mods")
     run = PredictRun()
     with OutputFolder(out, "predict", settings, overwrite=overwrite, resumable=True):
-        for count, (folder, file) in enumerate(frames, start=1):
-            target = out / folder / f"{file.stem}.png"
+        for count, frame in enumerate(frames, start=1):
+            target = frame.prediction(out)
             if target.is_file():
                 run.skipped += 1
             else:
                 try:
-                    imus = root / "sequences" / folder / "imus"
-                    imu = read_mask(imus / f"{file.stem}.png") if detector.config.imu else None
-                    detection = detector.detect(read_image(file), imu_mask=imu)
+                    imu = read_mask(frame.imu) if detector.config.imu else None
+                    detection = detector.detect(read_image(frame.image), imu_mask=imu)
                 except (InputError, FileNotFoundError) as e:
                     run.failed.append(str(e))
                 else:

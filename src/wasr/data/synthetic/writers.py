@@ -21,6 +21,7 @@ import numpy as np
 
 from ...files import write_bytes_atomic
 from ...imageio import write_image
+from .. import mods
 from .scene import IGNORE, SyntheticFrame
 
 Progress = Callable[[int], None] | None
@@ -94,12 +95,12 @@ def write_mods(sequences: Iterable[Iterable[SyntheticFrame]], root, progress: Pr
     done = 0
     for number, frames in enumerate(sequences, start=1):
         prefix = f"synth{number:02d}"
-        staging = root / "sequences" / f".{prefix}-writing"  # renamed once the frame range is known
+        staging = root / mods.SEQUENCES / f".{prefix}-writing"  # renamed once the frame range is known
         entries, coverage, first, last = [], [], None, None
         for frame in frames:
             file = f"{frame.index:08d}L"
-            write_image(staging / "frames" / f"{file}.jpg", frame.image)
-            write_image(staging / "imus" / f"{file}.png", frame.horizon)
+            write_image(staging / mods.FRAMES / f"{file}.jpg", frame.image)
+            write_image(staging / mods.IMUS / f"{file}.png", frame.horizon)
             above = _share_above_edge(frame)
             entries.append({
                 "id": len(entries), "image_file_name": f"{file}.jpg", "roll": frame.imu_roll,
@@ -121,23 +122,23 @@ def write_mods(sequences: Iterable[Iterable[SyntheticFrame]], root, progress: Pr
         if last is None:
             raise ValueError(f"write_mods: sequence {number} has no frames")
         name = f"{prefix}-{first.index:08d}-{last.index:08d}"
-        target = root / "sequences" / name
+        target = root / mods.SEQUENCES / name
         if target.exists():
             shutil.rmtree(target)
         staging.rename(target)
-        seq_entries.append({"id": number, "path": f"/{name}/frames/", "num_frames": len(entries),
+        seq_entries.append({"id": number, "path": f"/{name}/{mods.FRAMES}/", "num_frames": len(entries),
                             "exhaustive": 1, "frames": entries})
         coverage_entries.append({"id": number, "frames": coverage})
         mapping.append(f"{name} seq{number:02d}")
         offsets[name] = {"roll": last.meta["imu_offsets"][0], "pitch": last.meta["imu_offsets"][1]}
-        write_calibration(root / "calibration" / f"calibration-{prefix}.yaml", last.K,
+        write_calibration(root / mods.CALIBRATION / mods.calibration_name(name), last.K,
                           (last.image.shape[1], last.image.shape[0]))
-    _write_json(root / "mods.json", {"dataset": {"name": "MODS (synthetic)", "num_seq": len(seq_entries),
-                                                 "sequences": seq_entries}})
-    _write_json(root / "dextr_coverage.json", {"sequences": coverage_entries})
-    _write_text(root / "sequence_mapping.txt", mapping)
-    _write_json(root / "imu_offsets.json", {"units": "degrees", "note": "IMU reading = true angle + offset",
-                                            "sequences": offsets})
+    _write_json(root / mods.ANNOTATIONS, {"dataset": {"name": "MODS (synthetic)", "num_seq": len(seq_entries),
+                                                      "sequences": seq_entries}})
+    _write_json(root / mods.COVERAGE, {"sequences": coverage_entries})
+    _write_text(root / mods.MAPPING, mapping)
+    _write_json(root / mods.OFFSETS, {"units": "degrees", "note": "IMU reading = true angle + offset",
+                                      "sequences": offsets})
     return root
 
 
