@@ -1,10 +1,10 @@
 """The MODS protocol (Bovcon et al., MODS benchmark), as its public toolkit computes it.
 
 Re-implemented from the behaviour of bborja/mods_evaluation (modb_evaluation.py,
-core/detect_wateredge.py, core/detect_obstacles.py, utils/utils.py; settings of
-configs/config.py): coverage 0.5, area threshold 25, expand_land 0.01, danger zone 15 m
-at 1.0 m camera height.  Two of the toolkit's quirks change numbers; both are
-reproduced by default and corrected by a named option:
+core/detect_wateredge.py, core/detect_obstacles.py, utils/utils.py); its settings and
+thresholds are the constants below, each with the place it comes from.  Three of the
+toolkit's quirks change numbers; each is reproduced by default and corrected by a named
+option (``ModsOptions``):
 
 - ``horizon_test="toolkit"``: the FP horizon test indexes the blob box as
   [x1:x2, y1:x2] (rows by columns); ``"corrected"`` uses [y1:y2, x1:x2];
@@ -27,10 +27,22 @@ from ..masks import column_starts, components, morph, morph_starts, polygon_mask
 from .common import EvaluationError, ratio
 from .summary import Detections, ModsEdge, ModsScores
 
-MIN_OVERLAP = 0.5
-AREA_THRESHOLD = 25
-EXPAND_LAND = 0.01
-EDGE_MISS_PX = 20
+# The toolkit's settings and thresholds (bborja/mods_evaluation at 8f9148b), each with the file
+# and the setting or function it comes from.
+MIN_OVERLAP = 0.5  # configs/config.py ANALYSIS.MIN_OVERLAP: covered share for a TP, or to assign a blob to a box
+AREA_THRESHOLD = 25  # configs/config.py ANALYSIS.AREA_THRESHOLD (5 * 5 px): smaller boxes and blobs do not count
+EXPAND_LAND = 0.01  # configs/config.py ANALYSIS.EXPAND_LAND: land widened by this share of the width (FP stage)
+CAMERA_HEIGHT_M = 1.0  # configs/config.py DATASET.CAMERA_HEIGHT: for the danger zone
+DANGER_RANGE_M = 15.0  # configs/config.py DATASET.DNG_ZONE_RANGE: the danger zone's reach
+NEGATIVE_MARGIN_PX = 10  # utils/utils.py generate_obstacle_mask: predictions cleared around a negative box
+EDGE_MISS_PX = 20  # core/detect_wateredge.py evaluate_water_edge ("tmp_error > 20"): farther is a missed edge
+STRADDLE_EROSION = 5  # core/detect_wateredge.py evaluate_water_edge: the horizon eroded by a 5x5 ellipse
+HORIZON_BAND = 101  # core/detect_obstacles.py remove_above_horizon_2: the horizon dilated and eroded by a
+#                     101x101 ellipse (dilatation_size 50) for FP candidates and GT boxes near it
+COVERAGE_ABOVE_EDGE = 0.8  # core/detect_obstacles.py check_tp_detections ("p_above_we < 0.8 and ...
+COVERAGE_MIN_AREA = 250  # ... gt_area_surface > 250"): such boxes are judged against their expected coverage
+WIDTH_SLACK = 1.1  # core/detect_obstacles.py check_fp_detections: unassigned blob width over 1.1 x the widest
+#                    assigned box, less one, counts as extra FPs
 
 
 @dataclass
@@ -103,14 +115,23 @@ def _land_mask(edges, shape):
     return land
 
 
-def _column_transitions(obstacle: np.ndarray, keep_cols: np.ndarray):
-    """(rows y, columns x) where the obstacle mask differs between rows y and y + 1, in kept
-    columns, ordered by column then row."""
-    ys, xs = np.nonzero(obstacle[1:] != obstacle[:-1])
-    keep = keep_cols[xs]
-    ys, xs = ys[keep], xs[keep]
-    order = np.lexsort((ys, xs))
-    return ys[order], xs[order]
+@dataclass(frozen=True)
+class _Transitions:
+    """Where the obstacle mask changes between rows y and y + 1 in the scored columns, ordered by
+    column then row, with their keys ``column * h + row`` (ascending, for binary search)."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    keys: np.ndarray
+
+    @classmethod
+    def of(cls, obstacle: np.ndarray, keep_cols: np.ndarray) -> _Transitions:
+        ys, xs = np.nonzero(obstacle[1:] != obstacle[:-1])
+        keep = keep_cols[xs]
+        ys, xs = ys[keep], xs[keep]
+        order = np.lexsort((ys, xs))
+        ys, xs = ys[order], xs[order]
+        return cls(ys, xs, xs * obstacle.shape[0] + ys)
 
 
 def _lower_bounds(ys, xs, entered):
@@ -158,92 +179,131 @@ class WaterEdge:
     ignore_top: np.ndarray  # per column: rows above it lie above a straddling box (0: none)
 
 
+def _edge_land(gt: dict, shape: tuple[int, int]):
+    """The land above the annotated edges, with the columns of every GT box that straddles an edge
+    taken out of the edge score; (land scored, land the FP stage excludes, which also covers the
+    straddling boxes down to their bottoms, the scored columns, the boxes as (y1, y2, x1, x2))."""
+    land = _land_mask(gt["water_edges"], shape)
+    excluded = land.copy()
+    keep_cols = np.ones(shape[1], bool)
+    boxes = []
+    for o in gt["obstacles"]:
+        x1, y1, x2, y2 = (int(v) for v in o["bbox"])
+        boxes.append((y1, y2, x1, x2))
+        if o["area"] != land[y1:y2, x1:x2].sum() > 0:  # partly land, partly not: it straddles the edge
+            land[:, x1:x2] = 0
+            keep_cols[x1:x2] = False
+            excluded[0:y2, x1:x2] = 1
+    return land, excluded, keep_cols, boxes
+
+
+def _box_rows(boxes, land: np.ndarray, edge_row: np.ndarray, horizon: np.ndarray, horizon_start):
+    """Per column: the first row of a GT box above the horizon eroded by ``STRADDLE_EROSION`` (0 where
+    none; the FP stage ignores the rows above it) and the first row of a GT box below the edge (h where
+    none; an undershoot that reaches it is not counted)."""
+    h, w = land.shape
+    row_index, col_index = np.arange(h), np.arange(w)
+    eroded = _horizon_morph(horizon, STRADDLE_EROSION, "erode", horizon_start)
+    above_top = np.full(w, h)
+    below_top = np.full(w, h)
+    for y1, y2, x1, x2 in boxes:
+        rows, cols = row_index[y1:y2], col_index[x1:x2]
+        above_top[cols] = np.minimum(above_top[cols], _first_rows(~eroded(y1, y2, x1, x2), rows, cols, h))
+        below = (land[y1:y2, x1:x2] == 0) & (rows[:, None] >= edge_row[cols][None, :])
+        below_top[cols] = np.minimum(below_top[cols], _first_rows(below, rows, cols, h))
+    return np.where(above_top < h, above_top, 0), below_top
+
+
+def _undershoot(t: _Transitions, cols: np.ndarray, top: np.ndarray, box_top: np.ndarray, h: int):
+    """The undershoot runs of the columns ``cols`` whose first water row ``top`` is predicted obstacle:
+    from there down to where that obstacle ends (at most row h - 1), unless a GT box below the edge
+    (``box_top``, per column) comes first, where the toolkit's scan stops and counts nothing.
+    (columns, first rows, end rows)."""
+    run = np.searchsorted(t.keys, cols * h + top)  # each run's first transition at or below the edge
+    found = run < t.keys.size
+    found[found] &= t.cols[run[found]] == cols[found]
+    stop = np.full(cols.size, h)
+    stop[found] = t.rows[run[found]] + 1
+    stop = np.minimum(stop, h - 1)
+    counted = box_top[cols] > stop
+    return cols[counted], top[counted], stop[counted]
+
+
+def _overshoot_px(t: _Transitions, leaving: np.ndarray, first: int, cols: np.ndarray, bottom: np.ndarray,
+                  rule: str, h: int) -> int:
+    """The overshot pixels of the columns ``cols`` whose first water row ``bottom`` is no predicted
+    obstacle: from the last predicted obstacle run that ends above it down to ``bottom``; the toolkit
+    stops only at the blob labelled 1 (``first``) unless ``rule`` is "corrected", and scans up to row
+    1 when none ends above.  ``leaving``: the label each transition leaves (0: it enters one)."""
+    stops = (leaving == first) if rule == "toolkit" else np.ones(leaving.size, bool)
+    ends = stops & (leaving > 0) & (t.rows >= 1)
+    end_keys, end_cols, end_rows = t.keys[ends], t.cols[ends], t.rows[ends]
+    last = np.searchsorted(end_keys, cols * h + bottom) - 1  # the last run end above the edge
+    found = last >= 0
+    found[found] &= end_cols[last[found]] == cols[found]
+    start = np.ones(cols.size, int)
+    start[found] = end_rows[last[found]]
+    return int(np.maximum(bottom - start, 0).sum())
+
+
+def _edge_distances(gt: dict, t: _Transitions, labels: np.ndarray, obstacle: np.ndarray, edge_row: np.ndarray,
+                    scored: np.ndarray, edge_reference: str) -> tuple[np.ndarray, int, int]:
+    """Per annotated edge and scored column it spans, the distance from the edge to the nearest lower
+    boundary of a predicted obstacle (the toolkit's distance transform), or the edge's row when that
+    is more than ``EDGE_MISS_PX`` (a miss); (the errors, hits, misses)."""
+    from scipy import ndimage
+
+    if not scored.size:
+        return np.zeros(0), 0, 0
+    h, w = obstacle.shape
+    # only distances up to EDGE_MISS_PX matter: a band of rows around the edge suffices
+    band_top = max(int(edge_row[scored].min()) - EDGE_MISS_PX - 1, 0)
+    band_bottom = min(int(edge_row[scored].max()) + EDGE_MISS_PX + 2, h)
+    rows, cols = _lower_bounds(t.rows, t.cols, labels[t.rows + 1, t.cols] * obstacle[t.rows + 1, t.cols])
+    inside = (rows >= band_top) & (rows < band_bottom)
+    band = np.ones((band_bottom - band_top, w), bool)
+    band[rows[inside] - band_top, cols[inside]] = False
+    distance = ndimage.distance_transform_edt(band)
+    reference = 0 if edge_reference == "toolkit" else 1  # the first water row, or the last land row
+    errors, hits, misses = [], 0, 0
+    for e in gt["water_edges"]:
+        if e["x_axis"].size > 1:
+            lo = int(max(np.min(np.round(e["x_axis"])), 0))
+            hi = int(min(np.max(np.round(e["x_axis"])), w))
+            x = np.arange(lo, hi)
+            x = x[edge_row[x] != 0]
+            d = distance[edge_row[x] - reference - band_top, x]
+            miss = d > EDGE_MISS_PX
+            errors.append(np.where(miss, edge_row[x], d))
+            misses += int(miss.sum())
+            hits += int((~miss).sum())
+    return (np.concatenate(errors) if errors else np.zeros(0)), hits, misses
+
+
 def evaluate_water_edge(gt: dict, obstacle: np.ndarray, labels: np.ndarray, first: int, horizon: np.ndarray,
                         overshoot: str = "toolkit", edge_reference: str = "toolkit",
                         horizon_start: np.ndarray | None = None) -> WaterEdge:
-    """Edge error, hits/misses and over/undershoot of one frame, column by column.
+    """Edge error, hits/misses and over/undershoot of one frame, column by column, as the toolkit's
+    evaluate_water_edge (core/detect_wateredge.py) computes them.
 
     ``obstacle``: the 0/1 obstacle mask with the small blobs erased; ``labels``: its
     8-connected components (before the erasing, any numbering); ``first``: the label of the
     component that comes first in raster order (the toolkit's blob 1; 0: none);
     ``horizon_start``: the horizon mask's column starts, when already known."""
-    from scipy import ndimage
-
     h, w = obstacle.shape
-    land = _land_mask(gt["water_edges"], (h, w))
-    land_orig = land.copy()
-    keep_cols = np.ones(w, bool)
-    boxes = []
-    for o in gt["obstacles"]:
-        x1, y1, x2, y2 = (int(v) for v in o["bbox"])
-        boxes.append((y1, y2, x1, x2))
-        if o["area"] != land[y1:y2, x1:x2].sum() > 0:  # straddles the edge: that stretch of edge is not scored
-            land[:, x1:x2] = 0
-            keep_cols[x1:x2] = False
-            land_orig[0:y2, x1:x2] = 1
-    g = np.argmin(land.view(bool), axis=0)  # the first water row; 0: the column is not scored
-    row_index, col_index = np.arange(h), np.arange(w)
-    # per column, the first row of a GT box above the eroded horizon, and of a GT box below the edge
-    eroded = _horizon_morph(horizon, 5, "erode", horizon_start)
-    above_top = np.full(w, h)
-    first_hit = np.full(w, h)
-    for y1, y2, x1, x2 in boxes:
-        rows, cols = row_index[y1:y2], col_index[x1:x2]
-        above = ~eroded(y1, y2, x1, x2)
-        above_top[cols] = np.minimum(above_top[cols], _first_rows(above, rows, cols, h))
-        below = (land[y1:y2, x1:x2] == 0) & (rows[:, None] >= g[cols][None, :])
-        first_hit[cols] = np.minimum(first_hit[cols], _first_rows(below, rows, cols, h))
-    ignore_top = np.where(above_top < h, above_top, 0)
-
-    ys, xs = _column_transitions(obstacle, keep_cols)
-    key = xs * h + ys  # sorted
-    scored = np.flatnonzero(g > 0)
-    at_edge = obstacle[g[scored], scored] > 0
-    # undershoot: from the true edge down to where the predicted obstacle ends, unless a GT box comes first
-    cols, top = scored[at_edge], g[scored[at_edge]]
-    i = np.searchsorted(key, cols * h + top)  # the run's end: its first transition at or below the edge
-    found = i < key.size
-    found[found] &= xs[i[found]] == cols[found]
-    stop = np.full(cols.size, h)
-    stop[found] = ys[i[found]] + 1
-    stop = np.minimum(stop, h - 1)
-    under = first_hit[cols] > stop
-    undershoot = (cols[under], top[under], stop[under])
-    # overshoot: from the nearest obstacle above (the blob labelled 1 in the toolkit) down to the true edge
-    cur = labels[ys, xs] * obstacle[ys, xs]  # the label a transition leaves (0: entering)
-    ends = ((cur == first) if overshoot == "toolkit" else np.ones(cur.size, bool)) & (cur > 0) & (ys >= 1)
-    cols, bottom = scored[~at_edge], g[scored[~at_edge]]
-    end_keys, end_xs, end_ys = key[ends], xs[ends], ys[ends]
-    i = np.searchsorted(end_keys, cols * h + bottom) - 1  # the last run end above the edge
-    found = i >= 0
-    found[found] &= end_xs[i[found]] == cols[found]
-    start = np.ones(cols.size, int)
-    start[found] = end_ys[i[found]]
-    overshoot_px = int(np.maximum(bottom - start, 0).sum())
-
-    errors, hits, misses = [], 0, 0
-    if scored.size:  # only distances up to EDGE_MISS_PX matter: a band around the edge suffices
-        band_top = max(int(g[scored].min()) - EDGE_MISS_PX - 1, 0)
-        band_bottom = min(int(g[scored].max()) + EDGE_MISS_PX + 2, h)
-        rows, cols = _lower_bounds(ys, xs, labels[ys + 1, xs] * obstacle[ys + 1, xs])
-        inside = (rows >= band_top) & (rows < band_bottom)
-        band = np.ones((band_bottom - band_top, w), bool)
-        band[rows[inside] - band_top, cols[inside]] = False
-        distance = ndimage.distance_transform_edt(band)
-        for e in gt["water_edges"]:
-            if e["x_axis"].size > 1:
-                lo = int(max(np.min(np.round(e["x_axis"])), 0))
-                hi = int(min(np.max(np.round(e["x_axis"])), w))
-                x = np.arange(lo, hi)
-                x = x[g[x] != 0]
-                d = distance[g[x] - (0 if edge_reference == "toolkit" else 1) - band_top, x]
-                miss = d > EDGE_MISS_PX
-                errors.append(np.where(miss, g[x], d))
-                misses += int(miss.sum())
-                hits += int((~miss).sum())
-    errors = np.concatenate(errors) if errors else np.zeros(0)
+    land, excluded, keep_cols, boxes = _edge_land(gt, (h, w))
+    edge_row = np.argmin(land.view(bool), axis=0)  # per column, the first water row; 0: the column is not scored
+    ignore_top, box_top = _box_rows(boxes, land, edge_row, horizon, horizon_start)
+    t = _Transitions.of(obstacle, keep_cols)
+    scored = np.flatnonzero(edge_row > 0)
+    at_edge = obstacle[edge_row[scored], scored] > 0  # obstacle predicted below the edge: an undershoot
+    under, over = scored[at_edge], scored[~at_edge]
+    undershoot = _undershoot(t, under, edge_row[under], box_top, h)
+    leaving = labels[t.rows, t.cols] * obstacle[t.rows, t.cols]
+    overshoot_px = _overshoot_px(t, leaving, first, over, edge_row[over], overshoot, h)
+    errors, hits, misses = _edge_distances(gt, t, labels, obstacle, edge_row, scored, edge_reference)
     return WaterEdge(float(np.mean(errors)) if errors.size else None, hits, misses, overshoot_px,
-                     int((undershoot[2] - undershoot[1]).sum()), undershoot, land_orig, ignore_top)
+                     int((undershoot[2] - undershoot[1]).sum()), undershoot, excluded, ignore_top)
 
 
 def _coverage_of(o, coverage):
@@ -263,7 +323,7 @@ def check_true_positives(gt: dict, coverage, obstacle_mask, danger):
         detected = obstacle_mask[y1:y2, x1:x2].sum()
         in_danger = danger[y1:y2, x1:x2].sum() > 0
         c = _coverage_of(o, coverage)
-        if c is not None and c["p_above_water_edge"] < 0.8 and area > 250:
+        if c is not None and c["p_above_water_edge"] < COVERAGE_ABOVE_EDGE and area > COVERAGE_MIN_AREA:
             covered = min(detected / (area * c["expected_coverage"] + 1e-9), 1)
         else:
             covered = detected / area
@@ -311,7 +371,7 @@ def check_false_positives(candidates, offset, gt_list, gt_above, horizon, danger
                 partial += 1
         triggers = 0
         if assigned:
-            factor = width / (1.1 * widest)
+            factor = width / (WIDTH_SLACK * widest)
             if factor >= 2:
                 triggers = int(math.floor(factor) - 1)
         elif not partial:
@@ -329,12 +389,12 @@ def _false_positive_candidates(obstacle, edge: WaterEdge, horizon, start, w):
     h = obstacle.shape[0]
     rows = np.arange(h)[:, None]
     if start is not None:
-        lower = np.maximum(morph_starts(start, h, 101, "dilate"), edge.ignore_top)
+        lower = np.maximum(morph_starts(start, h, HORIZON_BAND, "dilate"), edge.ignore_top)
         offset = int(lower.min())
         candidates = obstacle[offset:] & (rows[offset:] >= lower[None, :])
     else:
         offset = 0
-        candidates = obstacle & morph(horizon, 101, "dilate") & (rows >= edge.ignore_top[None, :])
+        candidates = obstacle & morph(horizon, HORIZON_BAND, "dilate") & (rows >= edge.ignore_top[None, :])
     amount = int(np.ceil(EXPAND_LAND * w))
     top = max(offset - amount, 0)  # the dilation reaches ``amount`` rows: the rows above do not matter
     excluded = edge.land[top:].copy()
@@ -361,13 +421,14 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
             raise EvaluationError(f"{'/'.join(filter(None, (sequence, name))) or 'frame'}: the {what} is {mask.shape[1]}x{mask.shape[0]} but the "
                                   f"prediction {w}x{h}; both must be at the frame's size")
     gt = prepare_annotations(gt_frame, (w, h))
-    danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=1.0, range_m=15.0)
+    danger = danger_zone_mask(roll, pitch, K, (w, h), dist, camera_height=CAMERA_HEIGHT_M, range_m=DANGER_RANGE_M)
     horizon = horizon.astype(np.uint8)  # a copy: its first column changes below
     obstacle = (prediction == 0).view(np.uint8)
     for o in gt["obstacles"]:
         if o["type"] == "negative":
             x1, y1, x2, y2 = (int(v) for v in o["bbox"])
-            obstacle[y1 - 10:min(h, y2 + 10), x1 - 10:x2 + 10] = 0
+            margin = NEGATIVE_MARGIN_PX  # the toolkit's slice: a box near the top or left wraps around
+            obstacle[y1 - margin:min(h, y2 + margin), x1 - margin:x2 + margin] = 0
     if ignore_mask is not None:
         obstacle = obstacle & (ignore_mask == 0)
     labels, regions, areas = components(obstacle, ordered=False)
@@ -384,7 +445,7 @@ def evaluate_frame(prediction: np.ndarray, gt_frame: dict, coverage, horizon: np
             if start is not None:
                 start = start.copy()
                 start[0] = start[1]
-        eroded = _horizon_morph(horizon, 101, "erode", start)
+        eroded = _horizon_morph(horizon, HORIZON_BAND, "erode", start)
         gt_above = np.zeros((h, w), np.uint8)
         for g in tp + fn:
             x1, y1, x2, y2 = g["bbox"]

@@ -57,7 +57,8 @@ def danger_zone_mask(roll_deg: float, pitch_deg: float, K, size: tuple[int, int]
 
     w, h = size
     mask = np.zeros((h, w), dtype=np.uint8)
-    arc = danger_zone_arc(roll_deg, pitch_deg, K, dist, camera_height, range_m)
+    with np.errstate(over="ignore", invalid="ignore"):  # an absurd focal length overflows: dropped on the next line
+        arc = danger_zone_arc(roll_deg, pitch_deg, K, dist, camera_height, range_m)
     near = arc[(arc[:, 0] >= 0) & (arc[:, 0] < w + 1) & (arc[:, 1] >= 0) & (arc[:, 1] < h + 1)]  # no NaN, no overflow
     pixels = near.astype(np.int64)  # truncation toward zero, as int() in the toolkit
     visible = pixels[(pixels[:, 0] > 0) & (pixels[:, 0] <= w) & (pixels[:, 1] > 0) & (pixels[:, 1] <= h)]
