@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..data.mods import ANNOTATIONS, ModsLayout
+from ..data.mods import ANNOTATIONS, OFFSETS, ModsLayout
 from ..geometry import mods_offsets
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
@@ -48,7 +48,7 @@ def _mounting_offsets(layout: ModsLayout, options: ModsOptions):
 
         def from_file(folder):
             if folder not in table:
-                raise EvaluationError(f"{layout.root / 'imu_offsets.json'}: no offsets for sequence {folder}")
+                raise EvaluationError(f"{layout.root / OFFSETS}: no offsets for sequence {folder}")
             return table[folder]
         return from_file
     numbers, source = layout.sequence_numbers(options.mapping)
