@@ -8,12 +8,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..data.frames import Frame, FrameSource
+from ..data.mods import read_mods_angles, toolkit_sequence_mapping
 from ..imageio import write_image
 from ..outputs import OutputFolder
 from ..viz import horizon_overlay
 from .calibration import Calibration
 from .horizon import horizon_line, line_mask
-from .imu import ImuError, ImuLog, Offsets, mods_offsets, read_mods_angles, toolkit_sequence_mapping
+from .imu import ImuError, ImuLog, Offsets, mods_offsets
 
 AngleSource = Callable[[Frame], tuple[float, float]]
 
@@ -35,7 +36,7 @@ def logged_angles(log: ImuLog, clock_offset_s: float = 0.0) -> AngleSource:
 
 
 def tabled_angles(table: dict[str, tuple[float, float]], source: str = "the angle table") -> AngleSource:
-    """Angles looked up by frame name, e.g. one sequence of :func:`read_mods_angles`."""
+    """Angles looked up by frame name, e.g. one sequence of :func:`wasr.data.mods.read_mods_angles`."""
     def angles(frame: Frame) -> tuple[float, float]:
         if frame.name not in table:
             raise ImuError(f"{source}: no roll/pitch for frame {frame.name}")
