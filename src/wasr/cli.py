@@ -35,11 +35,10 @@ def _choices(name: str, values) -> type[Enum]:
     return Enum(name, {v.replace("-", "_"): v for v in values}, type=str)
 
 
-Palette = _choices("Palette", ("lars", "mods", "modd2", "labels"))
+MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
 SourceLayout = _choices("SourceLayout", ("tree", "mods"))
 SynthLayout = _choices("SynthLayout", ("mastr", "mods", "lars", "video"))
 Units = _choices("Units", ("deg", "rad"))
-Offsets = _choices("Offsets", ("given", "toolkit"))
 
 
 def _version(show: bool) -> None:
@@ -70,8 +69,9 @@ FRAME_TIMES = typer.Option(None, help="CSV frame,timestamp for a folder of frame
 MAX_GAP = typer.Option(1.0, help="longest IMU dropout (s) to interpolate across")
 ROLL_OFFSET = typer.Option(0.0, help="mounting roll of the camera (deg), subtracted")
 PITCH_OFFSET = typer.Option(0.0, help="mounting pitch of the camera (deg), subtracted")
-OFFSETS = typer.Option(Offsets.given, help="mounting offsets: given (--roll-offset/--pitch-offset), or toolkit "
-                       "(the MODS toolkit's for the --mods-json sequence)")
+OFFSETS = typer.Option(OffsetSource.NONE, help="with --mods-json: the sequence's mounting offsets from the MODS "
+                       "toolkit's table (toolkit) or the dataset's imu_offsets.json (file); none: only "
+                       "--roll-offset/--pitch-offset")
 
 
 def _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset, pitch_offset,
@@ -79,7 +79,7 @@ def _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, 
     from .geometry import AngleOptions
 
     return AngleOptions(imu_log, mods_json, sequence, roll, pitch, imu_units.value, clock_offset, max_gap,
-                        roll_offset, pitch_offset, offsets == Offsets.toolkit)
+                        roll_offset, pitch_offset, offsets.value)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -175,7 +175,7 @@ def horizon(
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,
-    offsets: Offsets = OFFSETS,
+    offsets: OffsetSource = OFFSETS,
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="output folder (default: an 'imus' folder beside "
                                        "SOURCE)"),
     overlay_dir: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
@@ -348,7 +348,7 @@ def predict(
     weights: Optional[Path] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors)"),
     model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
     random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)"),
-    palette: Palette = typer.Option(Palette.lars, help="mask colours, or labels (class ids)"),
+    palette: MaskColours = typer.Option(MaskColours.lars, help="mask colours, or labels (class ids)"),
     overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)"),
     imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)"),
     calib: Optional[Path] = CALIB,
@@ -363,7 +363,7 @@ def predict(
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,
-    offsets: Offsets = OFFSETS,
+    offsets: OffsetSource = OFFSETS,
     source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
                                                "SOURCE is a MODS folder; write what `wasr evaluate` reads"),
     masks: bool = typer.Option(False, help="video: also write each frame's mask"),

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from ..data.frames import Frame, FrameSource
-from ..data.mods import read_mods_angles, toolkit_sequence_mapping
+from ..data.mods import ModsLayout
 from ..imageio import write_image
 from ..outputs import OutputFolder
 from ..viz import horizon_overlay
@@ -48,8 +48,9 @@ def tabled_angles(table: dict[str, tuple[float, float]], source: str = "the angl
 class AngleOptions:
     """How each frame's roll and pitch are found, in one of three ways: an IMU log (``imu_log``, at the
     frame's time plus ``clock_offset``), MODS's ``mods_json`` (by frame name, for ``sequence``), or
-    fixed ``roll``/``pitch``; the camera's mounting offsets are then subtracted: ``roll_offset`` and
-    ``pitch_offset``, or with ``toolkit_offsets`` the MODS toolkit's for the sequence's seqNN."""
+    fixed ``roll``/``pitch``; then the camera's mounting offsets are subtracted: ``roll_offset`` and
+    ``pitch_offset``, or with a ``mods_json`` the sequence's from ``offsets``: ``toolkit`` (the MODS
+    toolkit's, by the sequence's seqNN) or ``file`` (the dataset's ``imu_offsets.json``)."""
 
     imu_log: Path | None = None
     mods_json: Path | None = None
@@ -61,7 +62,7 @@ class AngleOptions:
     max_gap: float = 1.0
     roll_offset: float = 0.0
     pitch_offset: float = 0.0
-    toolkit_offsets: bool = False
+    offsets: str = "none"
 
     @property
     def ways(self) -> int:
@@ -74,28 +75,36 @@ class AngleOptions:
         sequence is the folder above it unless ``sequence`` names one)."""
         if self.ways != 1:
             raise ImuError("give the angles one way: --imu-log, --mods-json, or --roll and --pitch")
-        if self.toolkit_offsets and (self.roll_offset or self.pitch_offset):
-            raise ImuError("--offsets toolkit sets the mounting offsets; do not also give --roll-offset/--pitch-offset")
-        if self.toolkit_offsets and self.mods_json is None:
-            raise ImuError("--offsets toolkit picks the MODS toolkit's offsets of a MODS sequence: give --mods-json")
+        if self.offsets not in ("none", "toolkit", "file"):
+            raise ImuError(f"offsets {self.offsets!r}: choose none, toolkit or file")
+        if self.offsets != "none" and self.mods_json is None:
+            raise ImuError(f"--offsets {self.offsets} takes a MODS sequence's mounting offsets: give --mods-json")
+        if self.offsets != "none" and (self.roll_offset or self.pitch_offset):
+            raise ImuError(f"--offsets {self.offsets} sets the mounting offsets; do not also give "
+                           "--roll-offset/--pitch-offset")
         if self.imu_log is not None:
-            angles = logged_angles(ImuLog.from_csv(self.imu_log, units=self.units, max_gap_s=self.max_gap),
-                                   self.clock_offset)
-        elif self.mods_json is not None:
-            name = self.sequence or (Path(source).resolve().parent.name if source is not None else "")
-            table = read_mods_angles(self.mods_json)
-            if name not in table:
-                listed = ", ".join(sorted(table)[:5]) + (", ..." if len(table) > 5 else "")
-                raise ImuError(f"{self.mods_json}: no sequence {name!r} (give --sequence; it has {listed})")
-            angles = tabled_angles(table[name], f"{self.mods_json} ({name})")
-            if self.toolkit_offsets:
-                mapping = toolkit_sequence_mapping()
-                if name not in mapping:
-                    raise ImuError(f"sequence {name!r} is not one of the MODS toolkit's 94 sequences, so it has no "
-                                   "toolkit offsets: give --roll-offset/--pitch-offset")
-                return angles, mods_offsets(mapping[name])
-        else:
-            angles = fixed_angles(self.roll or 0.0, self.pitch or 0.0)
+            log = ImuLog.from_csv(self.imu_log, units=self.units, max_gap_s=self.max_gap)
+            return logged_angles(log, self.clock_offset), Offsets(self.roll_offset, self.pitch_offset)
+        if self.mods_json is None:
+            return fixed_angles(self.roll or 0.0, self.pitch or 0.0), Offsets(self.roll_offset, self.pitch_offset)
+        layout = ModsLayout(self.mods_json, error=ImuError, coverage=False)
+        name = self.sequence or (Path(source).resolve().parent.name if source is not None else "")
+        table = layout.angles()
+        if name not in table:
+            listed = ", ".join(sorted(table)[:5]) + (", ..." if len(table) > 5 else "")
+            raise ImuError(f"{self.mods_json}: no sequence {name!r} (give --sequence; it has {listed})")
+        angles = tabled_angles(table[name], f"{self.mods_json} ({name})")
+        if self.offsets == "file":
+            offsets = layout.offset_table()
+            if name not in offsets:
+                raise ImuError(f"{layout.root}: imu_offsets.json has no offsets for sequence {name!r}")
+            return angles, Offsets(*offsets[name])
+        if self.offsets == "toolkit":
+            numbers, where = layout.sequence_numbers()
+            if name not in numbers:
+                raise ImuError(f"sequence {name!r} is not in {where}, so it has no toolkit offsets: give "
+                               "--roll-offset/--pitch-offset or --offsets file")
+            return angles, mods_offsets(numbers[name])
         return angles, Offsets(self.roll_offset, self.pitch_offset)
 
     def key(self) -> dict:
