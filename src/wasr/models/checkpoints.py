@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import re
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -57,6 +58,14 @@ def _strip_prefixes(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return state
 
 
+def _kind(value: object) -> str:
+    """What a value is, for an error: 'a dict', 'an int', 'a tensor'."""
+    if value is None:
+        return "None"
+    name = "tensor" if isinstance(value, torch.Tensor) else type(value).__name__
+    return f"{'an' if name[0].lower() in 'aeiou' else 'a'} {name}"
+
+
 def _unwrap(obj: object, path: Path) -> dict[str, torch.Tensor]:
     if isinstance(obj, Mapping):
         for key in ("state_dict", "model"):  # Lightning, then published/torchvision recipes
@@ -64,12 +73,41 @@ def _unwrap(obj: object, path: Path) -> dict[str, torch.Tensor]:
                 obj = obj[key]
                 break
     if not isinstance(obj, Mapping) or not obj:
-        raise CheckpointError(f"{path}: holds no state dict (expected a mapping of "
+        found = "an empty mapping" if isinstance(obj, Mapping) else _kind(obj)
+        raise CheckpointError(f"{path}: holds {found}, not a state dict (expected a mapping of "
                               "parameter names to tensors, or one under 'model' or 'state_dict')")
-    bad = [k for k, v in obj.items() if not isinstance(v, torch.Tensor)]
+    names = [k for k in obj if not isinstance(k, str)]
+    if names:
+        listed = ", ".join(f"{k!r} ({_kind(k)})" for k in names[:_LISTED])
+        raise CheckpointError(f"{path}: a state dict is keyed by parameter names (text); "
+                              f"{len(names)} key(s) are not: {listed}")
+    bad = [f"{k} ({_kind(v)})" for k, v in obj.items() if not isinstance(v, torch.Tensor)]
     if bad:
-        raise CheckpointError(f"{path}: entries that are not tensors: {', '.join(map(str, bad[:_LISTED]))}")
+        raise CheckpointError(f"{path}: entries that are not tensors: {', '.join(bad[:_LISTED])}")
     return _strip_prefixes(dict(obj))
+
+
+def load_untrusted(path: str | os.PathLike, mmap: bool = False) -> object:
+    """``torch.load`` of a file from anywhere: tensors and plain containers only (``weights_only=True``).
+
+    Explicit, because PyTorch before 2.6 (and Lightning 2.4 on any PyTorch) default to
+    unpickling everything, which runs whatever code a planted file names.  ``mmap``
+    maps the tensors instead of reading them (zip-format files only): cheap for reading
+    a large checkpoint's bookkeeping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: checkpoint file not found")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+    except pickle.UnpicklingError as e:
+        named = re.search(r"GLOBAL (\S+)", str(e))
+        raise CheckpointError(
+            f"{path}: refused to load: the file holds Python objects besides tensors"
+            f"{f' ({named.group(1)})' if named else ''}, and unpickling an untrusted file can run "
+            "code") from None
+    except Exception as e:  # torch raises RuntimeError, EOFError, zipfile errors ... on damaged files
+        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint ({e})") from None
 
 
 def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
@@ -88,15 +126,7 @@ def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
     if not _is_torch_file(path):
         raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint "
                               "(neither a torch.save zip archive nor a safetensors file)")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(
-            f"{path}: refused to load: the file holds Python objects besides tensors, and "
-            f"unpickling an untrusted file can run code ({first})") from e
-    except Exception as e:
-        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint ({e})") from e
+    obj = load_untrusted(path)
     return _unwrap(obj, path), {}
 
 

@@ -37,7 +37,15 @@ def open_dataset(config: dict, entry: dict, imu: bool):
 
 
 def checked(dataset, skip_bad: bool, what: str):
-    """Validate every file of ``dataset``; raise with all problems, or drop them when ``skip_bad``."""
+    """Validate every file of ``dataset``; raise with all problems, or drop them when ``skip_bad``.
+
+    A set with no items, or none left once the bad ones are dropped, is an error too:
+    training on nothing would write untrained weights as if they were trained.
+    """
+    where = getattr(dataset, "root", None) or getattr(dataset, "image_dir", None)
+    where = f" ({where})" if where else ""
+    if not len(dataset):
+        raise DatasetError(f"the {what} set{where} has no items")
     problems = validate(dataset)
     if not problems:
         return dataset
@@ -46,6 +54,9 @@ def checked(dataset, skip_bad: bool, what: str):
     if not skip_bad:
         raise DatasetError(f"the {what} set has {len(problems)} bad item(s) of {len(dataset)}:\n{listing}{more}\n"
                            "Fix them, or train without them with data.skip_bad=true.")
+    if len(problems) == len(dataset):
+        raise DatasetError(f"the {what} set{where}: all its {len(dataset)} item(s) are bad, so data.skip_bad=true "
+                           f"leaves none:\n{listing}{more}")
     log.warning("skipping %d bad item(s) of the %s set:\n%s%s", len(problems), what, listing, more)
     keep = [i for i in range(len(dataset)) if i not in problems]
     return torch.utils.data.Subset(dataset, keep)

@@ -3,39 +3,27 @@
 from __future__ import annotations
 
 import logging
-import os
 from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
 
 import lightning as L
-import torch
 from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from ..files import remove_stale_temporaries
 from ..models import build_model, get_config, save_weights
 from .augment import Augment
+from .checkpointing import AtomicCheckpointIO, BestCheckpoint, StepCheckpoint, resume_point
 from .config import resolve
 from .data import TrainingSet, WaSRData, checked, open_dataset
+from .history import MetricsHistory
 from .module import WaSRTraining, model_name
 from .sync_bn import synchronise_batch_norm
 
 log = logging.getLogger(__name__)
 
-
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """Lightning checkpoints written under a temporary name and renamed: a kill never leaves half a file."""
-
-    def save_checkpoint(self, checkpoint, path, storage_options=None):
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        try:
-            torch.save(checkpoint, temporary)
-            os.replace(temporary, path)
-        finally:
-            temporary.unlink(missing_ok=True)
+MONITOR = "val/iou_obstacle"  # what best.ckpt is best by
 
 
 @dataclass
@@ -68,6 +56,9 @@ def train(config: dict, resume: bool = False) -> TrainResult:
         raise FileNotFoundError(f"{last}: no checkpoint to resume from (train without --resume first)")
     if not resume and last.is_file():
         raise FileExistsError(f"{output}: holds an earlier run; give --resume to continue it, or another output")
+    if output.is_dir():
+        remove_stale_temporaries(output)  # left by a run killed while writing
+    start = resume_point(checkpoints, config, MONITOR) if resume else None
     L.seed_everything(config["seed"], workers=True, verbose=False)
     imu = get_config(model_name(config)).imu
     train_set, val_set = _datasets(config, imu)
@@ -76,15 +67,14 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     module = WaSRTraining(config, steps_per_epoch)
     data = WaSRData(config, train_set, val_set, module.progress)
 
-    callbacks = [ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
-                                 save_top_k=-1, every_n_epochs=1, save_last=not t["checkpoint_every_steps"])]
+    # best.ckpt first, so that the epoch's last.ckpt knows it; one file per name: a redone epoch or
+    # step rewrites its checkpoint, never adds NAME-v1.ckpt
+    callbacks = [] if val_set is None else [BestCheckpoint(checkpoints, MONITOR, start.best_score if start else None)]
+    callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
+                                     save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
     if t["checkpoint_every_steps"]:
-        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="step", save_top_k=0, save_last=True,
-                                         every_n_train_steps=t["checkpoint_every_steps"]))
-    if val_set is not None:
-        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="best", monitor="val/iou_obstacle",
-                                         mode="max", save_top_k=1, auto_insert_metric_name=False))
-    loggers = [L.pytorch.loggers.CSVLogger(output, name="logs", version="")]
+        callbacks.append(StepCheckpoint(checkpoints, t["checkpoint_every_steps"]))
+    loggers = [MetricsHistory(output / "logs", start.step if start else None)]
     try:
         import tensorboard  # noqa: F401
 
