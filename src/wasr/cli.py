@@ -340,6 +340,8 @@ def predict(
     backend: str = typer.Option("auto", help="auto (the fastest that agrees with float32), torch (float32), "
                                              "torch-bf16, onnxruntime, openvino or openvino-bf16"),
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
+                                             "(default 64,000,000)"),
 ) -> None:
     """Segment frames and write masks, overlays and detections (detections.jsonl)."""
     import time
@@ -350,7 +352,9 @@ def predict(
     from .geometry import ImuLog, Offsets, fixed_angles, load_calibration, logged_angles
     from .inference.detector import Detector
     from .inference.predict import is_video, predict_images, predict_mods, predict_video
+    from . import imageio
 
+    imageio.MAX_PIXELS = max_pixels or imageio.MAX_PIXELS  # every reader of frames and masks obeys it
     if palette not in ("lars", "mods", "modd2", "labels"):
         _fail(ValueError(f"--palette {palette!r}: choose lars, mods, modd2 or labels"))
     fixed = roll is not None or pitch is not None
@@ -395,7 +399,7 @@ def predict(
 
 @app.command()
 def export(
-    out: Path = typer.Option(..., help="the .onnx file to write"),
+    out: Path = typer.Option(..., help="the .onnx file to write, or an existing folder to write <model>.onnx in"),
     model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
     size: str = typer.Option("512x384", help="WIDTHxHEIGHT the graph is traced at"),

@@ -1,7 +1,10 @@
 """Reading and writing images and masks, with errors that name the file.
 
-Writes are atomic (:func:`wasr.files.write_bytes_atomic`): an interrupted run never leaves
-a half-written image.
+Reads refuse an image of more than :data:`MAX_PIXELS` pixels before decoding it: its size
+comes from the file's header (:mod:`wasr.image_header`: PNG, JPEG, BMP, TIFF, WebP, GIF, PNM,
+Sun raster, JPEG 2000, Radiance HDR, AVIF); a format without a header read there (OpenEXR) is
+decoded first, then checked.  Writes are atomic (:func:`wasr.files.write_bytes_atomic`): an
+interrupted run never leaves a half-written image.
 """
 
 from __future__ import annotations
@@ -10,25 +13,43 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_bytes_atomic
 from .errors import InputError
+from .files import write_bytes_atomic
+from .image_header import header_size
+
+#: The most pixels an image, mask or video frame may have (64 megapixels: 192 MB as RGB, and
+#: several times that while it is converted and resized).  Set it higher to read larger ones.
+MAX_PIXELS = 64_000_000
 
 
 class ImageError(InputError):
     """A file that is not a readable image or mask."""
 
 
+def check_pixels(width: int, height: int, source) -> None:
+    """Refuse a ``width`` x ``height`` image of ``source`` with more than :data:`MAX_PIXELS` pixels."""
+    if width * height > MAX_PIXELS:
+        raise ImageError(f"{source}: {width}x{height} pixels ({width * height / 1e6:g} megapixels) is over the "
+                         f"limit of {MAX_PIXELS / 1e6:g} megapixels; to read it, raise the limit (wasr predict "
+                         "--max-pixels, or wasr.imageio.MAX_PIXELS)")
+
+
 def read_raw(path, flags) -> np.ndarray:
-    """cv2.imdecode of a file with ``flags``; errors name the file."""
+    """cv2.imdecode of a file with ``flags``, within :data:`MAX_PIXELS`; errors name the file."""
     import cv2
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: image not found")
     data = np.fromfile(path, dtype=np.uint8)
+    size = header_size(data)
+    if size:
+        check_pixels(*size, path)
     image = cv2.imdecode(data, flags) if data.size else None
     if image is None:
         raise ImageError(f"{path}: not a readable image (empty, corrupt or an unsupported format)")
+    if not size:
+        check_pixels(image.shape[1], image.shape[0], path)
     return image
 
 

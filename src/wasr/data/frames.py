@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..imageio import ImageError, read_image
+from ..imageio import ImageError, check_pixels, read_image
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -87,6 +87,12 @@ class FrameSource:
         capture = cv2.VideoCapture(str(self.path))
         if not capture.isOpened():
             raise ImageError(f"{self.path}: not a readable video (corrupt or an unsupported codec)")
+        try:  # the frame size, from the container, before any frame is decoded
+            check_pixels(int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+                         self.path)
+        except ImageError:
+            capture.release()
+            raise
         return capture
 
     def _probe_video(self) -> int:
