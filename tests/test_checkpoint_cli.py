@@ -66,3 +66,8 @@ def test_export_refuses_a_name_that_is_no_onnx_file_and_a_folder_it_cannot_write
     assert code == 2 and f"{target}: cannot write the ONNX file there ({tmp_path / 'notes'} is a file, " \
                           "not a folder)" in output
     assert "Traceback" not in output and sorted(p.name for p in tmp_path.iterdir()) == ["notes"]
+
+
+def test_a_folder_given_as_a_checkpoint_is_named(tmp_path):
+    code, output = run("inspect", tmp_path)
+    assert code == 2 and f"error: {tmp_path}: a folder, not a checkpoint file" in output

@@ -9,8 +9,11 @@ from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
 from wasr.imageio import write_image
 from wasr.training.augment import Augment, Sample, elastic_water, hflip, rotate, shift_scale_rotate
+from wasr.models import CheckpointError
+from wasr.training.checkpointing import AtomicCheckpointIO, changed_settings
 from wasr.training.config import load_config, parse_override
 from wasr.training.data import ResumableSampler, TrainingSet, checked
+from wasr.training.history import MetricsHistory
 from wasr.training.module import model_name, parameter_groups
 
 
@@ -162,3 +165,67 @@ def test_published_dataset_yaml_and_plain_folders_load(tmp_path):
         folder[2]
     with pytest.raises(DatasetError, match="data format 'coco'"):
         open_dataset(config, {"format": "coco"}, imu=False)
+
+
+def test_nothing_to_train_on_is_an_error_even_with_skip_bad(tmp_path):
+    empty = tmp_path / "empty"
+    (empty / "images").mkdir(parents=True)
+    (empty / "masks").mkdir()
+    with pytest.raises(DatasetError, match=rf"the training set \({empty}\) has no items"):
+        checked(MaSTr1325(empty), True, "training")
+    root = write_mastr(generate_scenes(1, 2, (64, 48)), tmp_path / "m")
+    for mask in (root / "masks").glob("*.png"):
+        mask.write_bytes(b"not a png")
+    with pytest.raises(DatasetError, match=rf"(?s)the validation set \({root}\): all its 2 item\(s\) are bad, so "
+                                           r"data.skip_bad=true leaves none:.*0001m.png: not a readable image"):
+        checked(MaSTr1325(root), True, "validation")
+
+
+def test_metrics_history_keeps_the_rows_before_the_resumed_step(tmp_path):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    earlier = "epoch,step,train/loss\n" + "".join(f"0,{s},{s / 10}\n" for s in range(6)) + "0,6,0.6"  # cut by a kill
+    (logs / "metrics.csv").write_text(earlier)
+    history = MetricsHistory(logs, resumed_at=4)
+    history.log_metrics({"train/loss": torch.tensor(9.0), "epoch": 0}, step=4)
+    history.log_metrics({"val/miou": 0.5, "epoch": 0}, step=4)  # a new column widens the header
+    history.log_metrics({"train/loss": 8.0, "epoch": 1}, step=5)
+    history.log_hyperparams({"config": {"seed": 0}})
+    assert (logs / "metrics.csv").read_text() == ("epoch,step,train/loss,val/miou\n0,0,0.0,\n0,1,0.1,\n0,2,0.2,\n"
+                                                  "0,3,0.3,\n0,4,9.0,\n0,4,,0.5\n1,5,8.0,\n")
+    assert (logs / "hparams.yaml").read_text() == "config:\n  seed: 0\n"
+    MetricsHistory(logs).log_metrics({"train/loss": 1.0, "epoch": 0}, step=0)  # a new run starts anew
+    assert (logs / "metrics.csv").read_text() == "epoch,step,train/loss\n0,0,1.0\n"
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):  # unpickling this would create the marker file
+        return (open, (str(self.marker), "w"))
+
+
+def test_lightning_loads_checkpoints_as_tensors_only_whatever_it_asks(tmp_path):
+    io = AtomicCheckpointIO()
+    state = {"global_step": 3, "state_dict": {"w": torch.arange(4.0)}, "loops": {"fit_loop": {"epoch": 1}}}
+    io.save_checkpoint(state, tmp_path / "last.ckpt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.ckpt"]  # no temporary left
+    loaded = io.load_checkpoint(tmp_path / "last.ckpt", weights_only=False)  # what Lightning 2.5 asks for
+    assert loaded["global_step"] == 3 and torch.equal(loaded["state_dict"]["w"], torch.arange(4.0))
+    marker = tmp_path / "was_run"
+    torch.save({"global_step": 3, "trap": _Payload(marker)}, tmp_path / "planted.ckpt")
+    with pytest.raises(CheckpointError, match=r"planted\.ckpt: refused to load: the file holds Python objects "
+                                              r"besides tensors \(io\.open\)"):
+        io.load_checkpoint(tmp_path / "planted.ckpt", weights_only=False)
+    assert not marker.exists()
+
+
+def test_a_resume_may_change_only_how_long_and_where_it_runs():
+    saved = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5"])
+    again = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=9", "data.workers=8",
+                               "trainer.devices=2", "model.backbone_weights=null", "output=/elsewhere"])
+    assert changed_settings(saved, again) == []
+    other = load_config(None, ["data.train.root=/data/b", "optim.lr=1e-5", "trainer.epochs=5", "data.batch_size=6"])
+    assert changed_settings(saved, other) == ["data.train.root: '/data/a' then, '/data/b' now",
+                                              "data.batch_size: 3 then, 6 now", "optim.lr: 0.0001 then, 1e-05 now"]

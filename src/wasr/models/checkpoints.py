@@ -34,6 +34,13 @@ class CheckpointError(InputError):
     """A checkpoint file cannot be read, or does not fit the model it is loaded into."""
 
 
+def _check_file(path: Path) -> None:
+    if path.is_dir():
+        raise CheckpointError(f"{path}: a folder, not a checkpoint file")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: checkpoint file not found")
+
+
 def _is_safetensors(path: Path) -> bool:
     with open(path, "rb") as f:
         head = f.read(9)
@@ -90,14 +97,13 @@ def _unwrap(obj: object, path: Path) -> dict[str, torch.Tensor]:
 def load_untrusted(path: str | os.PathLike, mmap: bool = False) -> object:
     """``torch.load`` of a file from anywhere: tensors and plain containers only (``weights_only=True``).
 
-    Explicit, because PyTorch before 2.6 (and Lightning 2.4 on any PyTorch) default to
+    Explicit, because PyTorch before 2.6 (and Lightning 2.5 on any PyTorch) default to
     unpickling everything, which runs whatever code a planted file names.  ``mmap``
     maps the tensors instead of reading them (zip-format files only): cheap for reading
     a large checkpoint's bookkeeping.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: checkpoint file not found")
+    _check_file(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as e:
@@ -113,8 +119,7 @@ def load_untrusted(path: str | os.PathLike, mmap: bool = False) -> object:
 def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
     """Return ``(state_dict, metadata)`` of a checkpoint file; metadata is empty for ``.pth``."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: checkpoint file not found")
+    _check_file(path)
     if _is_safetensors(path):
         try:
             with safe_open(str(path), framework="pt", device="cpu") as f:

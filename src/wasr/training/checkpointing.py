@@ -1,7 +1,7 @@
 """Lightning checkpoints that survive kills and resumes, and are never unpickled as code.
 
 - :class:`AtomicCheckpointIO` writes each checkpoint under a temporary name and renames it,
-  and loads with ``weights_only=True`` whatever its caller asks: Lightning 2.4 passes
+  and loads with ``weights_only=True`` whatever its caller asks: Lightning 2.5 passes
   ``weights_only=False``, PyTorch before 2.6 defaults to it, and either would run the code
   a planted ``last.ckpt`` names.
 - :class:`StepCheckpoint` writes ``last.ckpt`` every N steps, where a resume from it is exact.
