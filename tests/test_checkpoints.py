@@ -13,6 +13,7 @@ import wasr
 from wasr import CheckpointError
 from wasr import files
 from reference import seeded_state_dict
+from planted import plant
 
 LIGHT = "wasr_resnet18_imu"
 
@@ -111,17 +112,9 @@ def test_foreign_state_dict_fits_nothing(tmp_path):
         wasr.build_model(LIGHT, weights=tmp_path / "other.pth")
 
 
-class _Payload:
-    def __init__(self, marker: Path):
-        self.marker = marker
-
-    def __reduce__(self):  # unpickling this would create the marker file
-        return (open, (str(self.marker), "w"))
-
-
 def test_pickled_code_is_refused_and_never_run(tmp_path):
     marker = tmp_path / "was_run"
-    torch.save({"model": {"w": torch.zeros(1)}, "trap": _Payload(marker)}, tmp_path / "evil.pth")
+    plant(tmp_path / "evil.pth", marker, model={"w": torch.zeros(1)})
     with pytest.raises(CheckpointError, match=r"evil\.pth: refused to load: the file holds Python objects"):
         wasr.build_model(LIGHT, weights=tmp_path / "evil.pth")
     assert not marker.exists()

@@ -19,6 +19,7 @@ from safetensors.torch import load_file
 import wasr
 from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
+from planted import plant
 
 CONFIG = Path(__file__).parents[1] / "configs" / "cpu_smoke.yaml"
 
@@ -130,18 +131,10 @@ def test_a_moved_run_trained_longer_keeps_its_history_and_its_best(synth, tmp_pa
     assert same_weights(run / "best.safetensors", tmp_path / "epoch.safetensors")
 
 
-class _Payload:
-    def __init__(self, marker: Path):
-        self.marker = marker
-
-    def __reduce__(self):  # unpickling this would create the marker file
-        return (open, (str(self.marker), "w"))
-
-
 def test_a_planted_checkpoint_is_refused_on_resume_and_never_run(synth, tmp_path):
     out, marker = tmp_path / "planted", tmp_path / "was_run"
     (out / "checkpoints").mkdir(parents=True)
-    torch.save({"global_step": 3, "trap": _Payload(marker)}, out / "checkpoints" / "last.ckpt")
+    plant(out / "checkpoints" / "last.ckpt", marker, global_step=3)
     # PyTorch 2.4/2.5 (which pyproject allows) default torch.load to weights_only=False; this asks any
     # PyTorch for that old default wherever a caller does not say
     env = {**os.environ, "TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD": "1"}

@@ -14,6 +14,7 @@ from wasr.training.checkpointing import AtomicCheckpointIO, changed_settings
 from wasr.training.config import load_config, parse_override
 from wasr.training.data import ResumableSampler, TrainingSet, checked
 from wasr.training.history import MetricsHistory
+from planted import plant
 from wasr.training.module import model_name, parameter_groups
 
 
@@ -198,14 +199,6 @@ def test_metrics_history_keeps_the_rows_before_the_resumed_step(tmp_path):
     assert (logs / "metrics.csv").read_text() == "epoch,step,train/loss\n0,0,1.0\n"
 
 
-class _Payload:
-    def __init__(self, marker):
-        self.marker = marker
-
-    def __reduce__(self):  # unpickling this would create the marker file
-        return (open, (str(self.marker), "w"))
-
-
 def test_lightning_loads_checkpoints_as_tensors_only_whatever_it_asks(tmp_path):
     io = AtomicCheckpointIO()
     state = {"global_step": 3, "state_dict": {"w": torch.arange(4.0)}, "loops": {"fit_loop": {"epoch": 1}}}
@@ -214,7 +207,7 @@ def test_lightning_loads_checkpoints_as_tensors_only_whatever_it_asks(tmp_path):
     loaded = io.load_checkpoint(tmp_path / "last.ckpt", weights_only=False)  # what Lightning 2.5 asks for
     assert loaded["global_step"] == 3 and torch.equal(loaded["state_dict"]["w"], torch.arange(4.0))
     marker = tmp_path / "was_run"
-    torch.save({"global_step": 3, "trap": _Payload(marker)}, tmp_path / "planted.ckpt")
+    plant(tmp_path / "planted.ckpt", marker, global_step=3)
     with pytest.raises(CheckpointError, match=r"planted\.ckpt: refused to load: the file holds Python objects "
                                               r"besides tensors \(io\.open\)"):
         io.load_checkpoint(tmp_path / "planted.ckpt", weights_only=False)
