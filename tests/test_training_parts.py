@@ -222,3 +222,6 @@ def test_a_resume_may_change_only_how_long_and_where_it_runs():
     other = load_config(None, ["data.train.root=/data/b", "optim.lr=1e-5", "trainer.epochs=5", "data.batch_size=6"])
     assert changed_settings(saved, other) == ["data.train.root: '/data/a' then, '/data/b' now",
                                               "data.batch_size: 3 then, 6 now", "optim.lr: 0.0001 then, 1e-05 now"]
+    dropped = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5", "data.val=null"])
+    assert changed_settings(saved, dropped) == ["data.val: {'format': 'mastr', 'root': None, 'split': 'val'} then, "
+                                                "None now"]

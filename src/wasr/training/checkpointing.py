@@ -102,19 +102,21 @@ def recorded_score(path: Path, monitor: str) -> float | None:
     return float(scores[0]) if scores else None
 
 
-def _flat(config: dict, prefix: str = ""):
-    for key, value in config.items():
-        if isinstance(value, dict) and value:
-            yield from _flat(value, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}", value
+def changed_settings(saved: dict, current: dict, prefix: str = "") -> list[str]:
+    """``name: X then, Y now`` for each setting of both configs that differs and may not (see RESUMABLE).
 
-
-def changed_settings(saved: dict, current: dict) -> list[str]:
-    """``name: then X, now Y`` for each setting of both configs that differs and may not (see RESUMABLE)."""
-    before = dict(_flat(saved))
-    return [f"{name}: {before[name]!r} then, {value!r} now" for name, value in _flat(current)
-            if name in before and before[name] != value and not name.startswith(RESUMABLE)]
+    A setting ``saved`` lacks (one a newer ``wasr`` added) is not compared.
+    """
+    changed = []
+    for key, value in current.items():
+        name = f"{prefix}{key}"
+        if key not in saved or name.startswith(RESUMABLE):
+            continue
+        if isinstance(value, dict) and isinstance(saved[key], dict):
+            changed += changed_settings(saved[key], value, f"{name}.")
+        elif saved[key] != value:
+            changed.append(f"{name}: {saved[key]!r} then, {value!r} now")
+    return changed
 
 
 @dataclass
