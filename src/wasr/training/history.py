@@ -18,8 +18,9 @@ class MetricsHistory(Logger):
 
     ``resumed_at``: on a resume, the optimizer step of the checkpoint.  The rows of the
     earlier runs are kept, except those logged at that step or later: they came after the
-    checkpoint, and the resumed run logs those steps again.  A fresh run starts the file
-    anew.  A new metric name rewrites the file (atomically) with the wider header; the run's
+    checkpoint, and the resumed run logs those steps again (Lightning logs a step's row just
+    after that step's checkpoint: a kill in the instant between the two loses that one row).
+    A fresh run starts the file anew.  A new metric name rewrites the file (atomically) with the wider header; the run's
     settings go to ``hparams.yaml`` beside it.
     """
 
