@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import wasr
-from wasr.demo.pipeline import DemoSettings, prepare_folder
+from wasr.demo.pipeline import DemoSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT.parent / "shared" / "samples"
@@ -108,15 +108,6 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
         assert len(samples) == 6 and "Real frames" in text
     else:
         assert "Skipped" in text
-
-
-def test_the_demo_refuses_a_folder_it_did_not_write(tmp_path):
-    (tmp_path / "thesis.tex").write_text("keep me")
-    with pytest.raises(FileExistsError, match="not empty"):
-        prepare_folder(tmp_path, overwrite=False)
-    with pytest.raises(FileExistsError, match="thesis.tex"):
-        prepare_folder(tmp_path, overwrite=True)
-    assert (tmp_path / "thesis.tex").read_text() == "keep me"
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from torch import nn
 
 from .checkpoints import CheckpointError, layout_problems, load_strict, read_state_dict
 from .config import ModelConfig
+from .encoders import PRETRAINED, pretrained_state_dict, pretrained_weights
 
 Builder = Callable[[ModelConfig, bool], nn.Module]  # (config, imagenet backbone) -> model
 _REGISTRY: dict[str, tuple[ModelConfig, Builder]] = {}
@@ -54,6 +55,20 @@ def fitting_models(state: dict[str, torch.Tensor]) -> list[str]:
             if set(_layout(name)) == keys and not layout_problems(_layout(name), state)]
 
 
+def model_of(weights: os.PathLike | str) -> str:
+    """The registered model a checkpoint holds: the architecture its file records, else the one it fits."""
+    state, metadata = read_state_dict(weights)
+    said = metadata.get("architecture")
+    if said in _REGISTRY:
+        return said
+    fits = fitting_models(state)
+    if len(fits) == 1:
+        return fits[0]
+    found = f"it fits {', '.join(fits)}" if fits else "it fits none of the registered models"
+    raise CheckpointError(f"{weights}: the file records no architecture and {found}; give the model's name "
+                          "(--model)")
+
+
 def _fit_hint(path: os.PathLike | str, state: dict[str, torch.Tensor], metadata: dict[str, str]) -> str:
     fits = fitting_models(state)
     said = metadata.get("architecture")
@@ -89,15 +104,22 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
 
     ``weights``: a published ``.pth``, a Lightning checkpoint of this project, or a
     ``.safetensors`` file from :func:`wasr.save_weights`; loading is strict.
-    ``backbone_weights``: ``"imagenet"`` (torchvision's weights API) or a local file.
+    ``backbone_weights``: ``"imagenet"`` or ``"coco"`` (torchvision's weights API: the
+    ImageNet classifier, or the backbone of DeepLabV3 trained on COCO, as the published
+    recipe starts), or a local file (a torchvision ResNet/VGG or a DeepLabV3 state dict).
     The model is returned in train mode, as PyTorch builds it; call ``.eval()`` to predict.
     """
     config = get_config(name)
     if weights is not None and backbone_weights is not None:
         raise ValueError("give weights (a whole checkpoint) or backbone_weights, not both")
-    imagenet = backbone_weights == "imagenet"
-    model = _REGISTRY[name][1](config, imagenet)
-    if backbone_weights is not None and not imagenet:
+    coco = backbone_weights == "coco"
+    if coco:
+        pretrained_weights(config.encoder, "coco", name)  # refused before anything is built
+    model = _REGISTRY[name][1](config, backbone_weights == "imagenet")
+    if coco:
+        load_strict(model.backbone, pretrained_state_dict(config.encoder, "coco"),
+                    PRETRAINED["coco"][config.encoder], f"the {config.encoder} encoder")
+    elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
         load_weights(model, weights)
@@ -105,4 +127,4 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
 
 
 __all__ = ["CheckpointError", "build_model", "fitting_models", "get_config", "list_models",
-           "load_weights", "register_model"]
+           "load_weights", "model_of", "register_model"]

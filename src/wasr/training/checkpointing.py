@@ -28,7 +28,7 @@ from ..models.checkpoints import CheckpointError, load_untrusted
 #: would not continue the same run (an optimizer restored with the old learning rate, the
 #: sampler's position counted in batches of another size, ...).
 RESUMABLE = ("trainer.", "data.workers", "data.val_batch_size", "model.weights", "model.backbone_weights",
-             "output", "_base")
+             "output")
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
