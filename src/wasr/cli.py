@@ -372,6 +372,8 @@ def predict(
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
     overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
                                    "--out (only files wasr wrote are removed)"),
+    max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
+                                             "(default 64,000,000)"),
 ) -> None:
     """Segment frames and write masks, overlays and detections (detections.jsonl).
 
@@ -386,7 +388,9 @@ def predict(
     from .inference.horizons import HorizonSource, require_horizons
     from .inference.predict import is_video, predict as run_predict
     from .models import get_config
+    from . import imageio
 
+    imageio.MAX_PIXELS = max_pixels or imageio.MAX_PIXELS  # every reader of frames and masks obeys it
     name = _model_to_run(weights, model, random_weights)
     working_size = parse_size(size)
     angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
@@ -428,7 +432,7 @@ def _model_to_run(weights: Path | None, model: str | None, random_weights: bool)
 
 @app.command()
 def export(
-    out: Path = typer.Option(..., help="the .onnx file to write"),
+    out: Path = typer.Option(..., help="the .onnx file to write, or an existing folder to write <model>.onnx in"),
     model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
     size: str = typer.Option("512x384", help="WIDTHxHEIGHT the graph is traced at"),
