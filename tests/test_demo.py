@@ -159,3 +159,17 @@ def test_scored_boxes_are_drawn_in_the_papers_colours():
         assert tuple(picture[y1 + 5, x1]) == SCORED_COLOURS[kind]  # left side of each box
     assert tuple(picture[20, 70]) == (255, 64, 200)  # the water edge (first water row) in pink
     assert tuple(picture[50, 30]) == tuple((np.array((41, 167, 224)) * 0.4).astype(np.uint8))  # water tint
+
+
+def test_the_demo_leaves_global_warning_filters_and_logger_levels_as_it_found_them():
+    import logging
+    import warnings
+
+    from wasr.demo.pipeline import _quiet_lightning
+
+    logger = logging.getLogger("lightning.pytorch")
+    logger.setLevel(logging.DEBUG)
+    filters = list(warnings.filters)
+    with _quiet_lightning():
+        assert logger.level == logging.WARNING
+    assert logger.level == logging.DEBUG and warnings.filters == filters

@@ -22,6 +22,7 @@ import platform
 import time
 import warnings
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -190,28 +191,88 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
     ``out`` is an :class:`~wasr.outputs.OutputFolder`: ``overwrite`` replaces an earlier
     demo there, removing only the files that demo wrote.
     """
-    with OutputFolder(out, "demo", overwrite=overwrite) as outputs:
-        return _run_demo(Path(out), settings, workers, say, outputs)
-
-
-def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: OutputFolder) -> DemoResult:
     import torch
 
-    from ..data.synthetic import generate_scenes, generate_sequence
-    from ..data.synthetic.writers import write_mastr, write_mods
-    from ..inference.detector import Detector
-    from ..training.config import load_config
-    from ..training.trainer import train
     from .report import write_demo_report
 
-    logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)
-    warnings.filterwarnings("ignore", module="lightning")  # its advice on logging intervals and loggers
-    timings: dict[str, float] = {}
-    started = time.perf_counter()
+    out = Path(out)
+    with OutputFolder(out, "demo", overwrite=overwrite) as outputs, _quiet_lightning():
+        clock = _Stages(outputs)
+        mastr, mods = _make_data(out, settings, say)
+        clock.done("data")
+        say("[2/6] scoring an untrained model on the test set (the floor the trained one must clear)")
+        torch.manual_seed(settings.seed)
+        untrained = _score(_detector(MODEL, None, settings), mods, out, "untrained", workers)
+        rows = [_row("untrained", untrained.scored, untrained.backend, {"imu": True, "separation": True,
+                                                                         "steps": 0})]
+        clock.done("untrained")
+        variants = list(VARIANTS) if settings.ablation else ["WaSR"]
+        trained = {}
+        for k, variant in enumerate(variants, start=1):
+            trained[variant] = _train_and_score(out, mastr, mods, settings, variant, f"{k}/{len(variants)}",
+                                                workers, say)
+            rows.append(_row(variant, trained[variant].scored, trained[variant].backend,
+                             {"imu": VARIANTS[variant]["imu"],
+                              "separation": VARIANTS[variant]["separation_weight"] > 0,
+                              "steps": trained[variant].steps}))
+        clock.done("training and scoring")
+        say("[5/6] drawing the gallery and running the model on real frames")
+        main = trained["WaSR"]
+        gallery = _gallery(mods, out / "predictions" / "WaSR", main.scored.frames, settings.gallery, out / "gallery")
+        samples = _samples(main.detector, settings.samples, out / "samples")
+        if "skipped" in samples:
+            say(f"      {samples['skipped']}")
+        clock.done("gallery")
+        record = _record(settings, rows, untrained, trained, gallery, samples, clock.timings)
+        write_bytes_atomic(out / "demo.json", json.dumps(record, indent=1).encode())
+        say("[6/6] writing the report")
+        return DemoResult(out, write_demo_report(record, out), rows)
 
-    def stage(name: str):
-        timings[name] = time.perf_counter() - started - sum(timings.values())
-        outputs.record()
+
+@contextmanager
+def _quiet_lightning():
+    """Lightning's advice on logging intervals and loggers hushed while the demo trains; restored after."""
+    logger = logging.getLogger("lightning.pytorch")
+    level = logger.level
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", module="lightning")
+        logger.setLevel(logging.WARNING)
+        try:
+            yield
+        finally:
+            logger.setLevel(level)
+
+
+class _Stages:
+    """Seconds per stage of the demo; the output folder's manifest is brought up to date after each."""
+
+    def __init__(self, outputs: OutputFolder):
+        self.outputs, self.started, self.timings = outputs, time.perf_counter(), {}
+
+    def done(self, name: str) -> None:
+        self.timings[name] = time.perf_counter() - self.started - sum(self.timings.values())
+        self.outputs.record()
+
+
+@dataclass
+class _Scored:
+    """A model the demo scored: its detector, the MODS evaluation, and (trained ones) its training run."""
+
+    detector: object
+    scored: object
+    curves: dict = field(default_factory=dict)
+    seconds: float = 0.0
+    steps: int = 0
+
+    @property
+    def backend(self) -> str:
+        return self.detector.backend
+
+
+def _make_data(out: Path, settings: DemoSettings, say) -> tuple[Path, Path]:
+    """The synthetic training set (MaSTr1325 layout) and test set (MODS layout)."""
+    from ..data.synthetic import generate_scenes, generate_sequence
+    from ..data.synthetic.writers import write_mastr, write_mods
 
     mastr, mods = out / "data" / "mastr", out / "data" / "mods"
     say(f"[1/6] generating {settings.train_frames} training frames ({settings.train_size[0]}x{settings.train_size[1]}, "
@@ -219,59 +280,54 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
     write_mastr(generate_scenes(settings.seed, settings.train_frames, settings.train_size), mastr)
     write_mods((generate_sequence(settings.seed + 1000 + k, settings.test_frames, settings.test_size)
                 for k in range(settings.test_sequences)), mods)
-    stage("data")
+    return mastr, mods
 
-    say("[2/6] scoring an untrained model on the test set (the floor the trained one must clear)")
-    torch.manual_seed(settings.seed)
-    detector = Detector(MODEL, backend="auto", size=settings.train_size)
-    untrained = _predict_and_score(detector, mods, out, "untrained", workers)
-    rows = [_row("untrained", untrained, detector.backend, {"imu": True, "separation": True, "steps": 0})]
-    stage("untrained")
 
-    variants = list(VARIANTS) if settings.ablation else ["WaSR"]
-    trained: dict[str, dict] = {}
-    for k, variant in enumerate(variants, start=1):
-        budget = f"{settings.minutes:g} min" + (f" or {settings.max_steps} steps" if settings.max_steps > 0 else "")
-        say(f"[3/6] training {variant} ({MODEL}, {budget}, {k}/{len(variants)})")
-        folder = out / "train" / variant
-        recipe = write_recipe(folder / "recipe.yaml", settings, mastr, variant)
-        t0 = time.perf_counter()
-        result = train(load_config(recipe))
-        seconds = time.perf_counter() - t0
-        curves = read_curves(folder / "logs" / "metrics.csv")
-        name = MODEL if VARIANTS[variant]["imu"] else MODEL.removesuffix("_imu")
-        detector = Detector(name, weights=result.final_weights, backend="auto", size=settings.train_size)
-        say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
-        scored = _predict_and_score(detector, mods, out, variant, workers)
-        trained[variant] = {"detector": detector, "scored": scored, "curves": curves, "seconds": seconds}
-        rows.append(_row(variant, scored, detector.backend, {"imu": VARIANTS[variant]["imu"],
-                                           "separation": VARIANTS[variant]["separation_weight"] > 0,
-                                           "steps": result.steps}))
-    stage("training and scoring")
+def _detector(name: str, weights, settings: DemoSettings):
+    from ..inference.detector import Detector
 
-    say("[5/6] drawing the gallery and running the model on real frames")
-    main = trained["WaSR"]
-    gallery = _gallery(mods, out / "predictions" / "WaSR", main["scored"].frames, settings.gallery,
-                       out / "gallery")
-    samples = _samples(main["detector"], settings.samples, out / "samples")
-    if "skipped" in samples:
-        say(f"      {samples['skipped']}")
-    stage("gallery")
+    return Detector(name, weights=weights, backend="auto", size=settings.train_size)
 
-    record = {
+
+def _score(detector, mods: Path, out: Path, name: str, workers: int, **training) -> _Scored:
+    return _Scored(detector, _predict_and_score(detector, mods, out, name, workers), **training)
+
+
+def _train_and_score(out: Path, mastr: Path, mods: Path, settings: DemoSettings, variant: str, count: str,
+                     workers: int, say) -> _Scored:
+    """Train one variant on the time budget, then predict and score the test set with it."""
+    from ..training.config import load_config
+    from ..training.trainer import train
+
+    budget = f"{settings.minutes:g} min" + (f" or {settings.max_steps} steps" if settings.max_steps > 0 else "")
+    say(f"[3/6] training {variant} ({MODEL}, {budget}, {count})")
+    folder = out / "train" / variant
+    recipe = write_recipe(folder / "recipe.yaml", settings, mastr, variant)
+    started = time.perf_counter()
+    result = train(load_config(recipe))
+    seconds = time.perf_counter() - started
+    name = MODEL if VARIANTS[variant]["imu"] else MODEL.removesuffix("_imu")
+    detector = _detector(name, result.final_weights, settings)
+    say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
+    return _score(detector, mods, out, variant, workers, curves=read_curves(folder / "logs" / "metrics.csv"),
+                  seconds=seconds, steps=result.steps)
+
+
+def _record(settings: DemoSettings, rows: list, untrained: _Scored, trained: dict, gallery, samples,
+            timings: dict) -> dict:
+    """Everything the report shows (demo.json)."""
+    import torch
+
+    return {
         "settings": {**asdict(settings), "samples": str(settings.samples), "model": MODEL},
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cores": os.cpu_count(), "torch": torch.__version__},
         "rows": rows,
-        "curves": {v: t["curves"] for v, t in trained.items()},
-        "train_seconds": {v: t["seconds"] for v, t in trained.items()},
-        "sequences": {"untrained": _per_sequence(untrained),
-                      **{v: _per_sequence(t["scored"]) for v, t in trained.items()}},
+        "curves": {v: t.curves for v, t in trained.items()},
+        "train_seconds": {v: t.seconds for v, t in trained.items()},
+        "sequences": {"untrained": _per_sequence(untrained.scored),
+                      **{v: _per_sequence(t.scored) for v, t in trained.items()}},
         "gallery": gallery,
         "samples": samples,
         "timings": timings,
     }
-    write_bytes_atomic(out / "demo.json", json.dumps(record, indent=1).encode())
-    say("[6/6] writing the report")
-    report = write_demo_report(record, out)
-    return DemoResult(out, report, rows)
