@@ -248,7 +248,7 @@ def test_the_demo_overwrite_keeps_a_file_it_did_not_write(tmp_path):
 
 def test_an_unknown_backend_is_an_error_listing_the_choices(frames, tmp_path):
     result = predict(frames, tmp_path / "out", "--backend", "tensorrt")
-    assert result.exit_code == 2 and "backend must be one of torch" in result.output and "'tensorrt'" in result.output
+    assert result.exit_code == 2 and "'tensorrt'" in result.output and "openvino-bf16" in result.output
 
 
 def test_a_horizon_mask_of_the_wrong_size_names_its_file(frames, tmp_path):

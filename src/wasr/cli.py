@@ -10,6 +10,7 @@ import typer
 from typer.core import TyperGroup
 
 from .errors import InputError, MissingPackage
+from .inference import BACKENDS
 from .evaluation.options import OffsetSource, Palette, Protocol
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
@@ -39,6 +40,8 @@ MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
 SourceLayout = _choices("SourceLayout", ("tree", "mods"))
 SynthLayout = _choices("SynthLayout", ("mastr", "mods", "lars", "video"))
 Units = _choices("Units", ("deg", "rad"))
+Backend = _choices("Backend", ("auto", *BACKENDS))
+Runtime = _choices("Runtime", BACKENDS)
 
 
 def _version(show: bool) -> None:
@@ -135,7 +138,7 @@ def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt
 
 @app.command()
 def demo(
-    out: Path = typer.Option(Path("runs/demo"), help="folder for the data, the runs and report.html"),
+    out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="folder for the data, the runs and report.html"),
     minutes: float = typer.Option(8.0, min=0.05, help="training budget per variant, in minutes"),
     steps: int = typer.Option(-1, help="also stop each training after this many steps (-1: time only)"),
     ablation: bool = typer.Option(False, help="also train WaSR_NOIMU and WaSR_NOSEP on the same budget (Table II)"),
@@ -298,7 +301,7 @@ def evaluate(
                                  "LaRS: a split folder (image_list.txt)"),
     predictions: Path = typer.Option(..., help="MODS: <sequence>/<frame>.png; MODD2: seqNN/[METHOD/]<frame>_pred.png; "
                                      "LaRS: <frame>.png (colour or labels)"),
-    out: Path = typer.Option(..., help="where summary.json, frames.csv and sequences.csv go (an earlier "
+    out: Path = typer.Option(..., "--out", "-o", help="where summary.json, frames.csv and sequences.csv go (an earlier "
                              "evaluation's files there are replaced)"),
     palette: Palette = typer.Option(Palette.AUTO, help="colours of colour PNGs (auto: detected; LaRS: its own); "
                                     "label PNGs need none"),
@@ -307,7 +310,8 @@ def evaluate(
     mapping: Optional[Path] = typer.Option(None, help="MODS: sequence mapping file, '<folder> seqNN' lines (default: "
                                            "DATASET/sequence_mapping.txt if there is one, else the MODS toolkit's "
                                            "table of its 94 sequences)"),
-    calibration: Optional[Path] = typer.Option(None, help="MODS: calibration folder (default: DATASET/calibration)"),
+    calib_dir: Optional[Path] = typer.Option(None, help="MODS: the folder of calibration-<name>.yaml files "
+                                             "(default: DATASET/calibration)"),
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
     corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
                                    "reference; MODD2: sky holes)"),
@@ -328,7 +332,7 @@ def evaluate(
         _fail(ValueError(f"--out {out}: {existing} is a file; give a folder for summary.json, frames.csv and "
                          "sequences.csv"))
     options = options_for(protocol, corrected, palette=palette, offsets=offsets, mapping=mapping,
-                          calibration=calibration, missing="skip" if skip_missing else None, workers=workers,
+                          calibration=calib_dir, missing="skip" if skip_missing else None, workers=workers,
                           method=method, rectified=rectified)
     with OutputFolder(out, "evaluate", overwrite=True), Progress(transient=True) as bar:
         task = bar.add_task(f"evaluating ({protocol.value})", total=None)
@@ -367,8 +371,8 @@ def predict(
     source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
                                                "SOURCE is a MODS folder; write what `wasr evaluate` reads"),
     masks: bool = typer.Option(False, help="video: also write each frame's mask"),
-    backend: str = typer.Option("auto", help="auto (the fastest that agrees with float32), torch (float32), "
-                                             "torch-bf16, onnxruntime, openvino or openvino-bf16"),
+    backend: Backend = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is "
+                                    "float32 PyTorch)"),
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
     overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
                                    "--out (only files wasr wrote are removed)"),
@@ -399,7 +403,7 @@ def predict(
     if source_layout == SourceLayout.tree:  # a MODS folder brings its horizon masks
         require_horizons(get_config(name), horizons, video=is_video(source))
     times = read_frame_times(frame_times) if frame_times else None
-    detector = Detector(name, str(weights) if weights else None, backend=backend, size=working_size)
+    detector = Detector(name, str(weights) if weights else None, backend=backend.value, size=working_size)
     if detector.trials:
         typer.echo(f"backend auto chose {detector.backend}: " + "; ".join(map(str, detector.trials)))
     start = time.perf_counter()
@@ -432,7 +436,8 @@ def _model_to_run(weights: Path | None, model: str | None, random_weights: bool)
 
 @app.command()
 def export(
-    out: Path = typer.Option(..., help="the .onnx file to write, or an existing folder to write <model>.onnx in"),
+    out: Path = typer.Option(..., "--out", "-o", help="the .onnx file to write, or an existing folder to write "
+                             "<model>.onnx in"),
     model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
     size: str = typer.Option("512x384", help="WIDTHxHEIGHT the graph is traced at"),
@@ -453,8 +458,8 @@ def export(
 def benchmark(
     model: str = typer.Option("wasr_resnet18_imu", help="registered model name"),
     size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
-    backend: Optional[list[str]] = typer.Option(None, help="backends (default: all installed); the first is the "
-                                                           "reference"),
+    backend: Optional[list[Runtime]] = typer.Option(None, help="backends (default: all installed); the first is "
+                                                               "the reference"),
     repeats: int = typer.Option(5, min=1, help="timed runs per backend (after one warm-up)"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint (agreement is most telling on trained weights)"),
     fit_steps: int = typer.Option(0, min=0, help="without --weights: first fit the random weights to generated "
@@ -466,7 +471,7 @@ def benchmark(
     from .inference.backends import available_backends, missing
     from .inference.benchmark import run_benchmark
 
-    backends = tuple(backend) if backend else available_backends(torch.device("cpu"))
+    backends = tuple(b.value for b in backend) if backend else available_backends(torch.device("cpu"))
     try:
         problems = [reason for reason in map(missing, backends) if reason]
         if problems:

@@ -1,1 +1,7 @@
-"""Inference for users: the Detector and its backends."""
+"""Inference: the Detector, its backends, ONNX export, prediction runs over files.
+
+``BACKENDS`` names the backends (:mod:`.backends` builds them); it lives here so that the
+command line lists them without importing PyTorch.
+"""
+
+BACKENDS = ("torch", "torch-bf16", "onnxruntime", "openvino", "openvino-bf16")

@@ -23,8 +23,8 @@ from pathlib import Path
 import torch
 
 from ..errors import InputError
+from . import BACKENDS
 
-BACKENDS = ("torch", "torch-bf16", "onnxruntime", "openvino", "openvino-bf16")
 _NEEDS = {"onnxruntime": (("onnxruntime", "onnx"), "onnx"),  # backend: (modules, extra)
           "openvino": (("openvino",), "openvino"), "openvino-bf16": (("openvino",), "openvino")}
 
