@@ -11,12 +11,15 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "CheckpointError": "wasr.models",
     "Detector": "wasr.inference.detector",
-    "ModelConfig": "wasr.models",
+    "LabelClass": "wasr.models",
+    "ModelCard": "wasr.models",
+    "Preprocess": "wasr.models",
     "build_model": "wasr.models",
     "export_onnx": "wasr.inference.export",
     "get_config": "wasr.models",
     "list_models": "wasr.models",
     "load_weights": "wasr.models",
+    "register_model": "wasr.models",
     "save_weights": "wasr.models",
 }
 

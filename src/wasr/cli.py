@@ -54,19 +54,28 @@ def _fail(error: Exception) -> None:
 
 
 @app.command()
-def models(pattern: str = typer.Argument("*", help="shell-style filter, e.g. 'wasr_*_imu'")) -> None:
-    """List the registered models with their encoder, IMU input and parameter count."""
+def models(pattern: str = typer.Argument("*", help="a model's name (its whole card), or a shell-style filter, "
+                                                   "e.g. 'wasr_*_imu'")) -> None:
+    """List the registered models' cards (a table); a model's name prints its whole card."""
     import torch
 
     from .models import build_model, get_config, list_models
 
-    typer.echo(f"{'name':<24}{'encoder':<12}{'imu':<6}{'parameters':>14}  published")
-    for name in list_models(pattern):
-        config = get_config(name)
+    def parameters(name: str) -> int:
         with torch.device("meta"):
-            count = sum(p.numel() for p in build_model(name).parameters())
-        typer.echo(f"{name:<24}{config.encoder:<12}{'yes' if config.imu else 'no':<6}"
-                   f"{count:>14,}  {'yes' if config.published else 'no'}")
+            return sum(p.numel() for p in build_model(name).parameters())
+
+    if pattern in list_models():
+        typer.echo(get_config(pattern).describe())
+        typer.echo(f"  parameters    {parameters(pattern):,}")
+        return
+    typer.echo(f"{'name':<24}{'family':<15}{'encoder':<11}{'imu':<5}{'classes':>7}{'size':>9}{'stride':>7}"
+               f"{'parameters':>12}  weights")
+    for name in list_models(pattern):
+        card = get_config(name)
+        typer.echo(f"{name:<24}{card.family:<15}{card.encoder:<11}{'yes' if card.imu else 'no':<5}"
+                   f"{len(card.classes):>7}{card.size[0]:>5}x{card.size[1]:<3}{card.output_stride:>7}"
+                   f"{parameters(name):>12,}  {card.weights.file_name if card.weights else '-'}")
 
 
 @app.command()
@@ -452,7 +461,7 @@ def benchmark(
     import torch
 
     from .inference.backends import available_backends, missing
-    from .inference.benchmark import run_benchmark
+    from .benchmark import run_benchmark
 
     backends = tuple(backend) if backend else available_backends(torch.device("cpu"))
     try:

@@ -17,6 +17,7 @@ from ..imageio import ImageError, read_image, read_mask
 from ..mods_format import read_coverage, read_mods_json, sequence_folder
 from ..errors import InputError
 from ..files import inside
+from ..palettes import PROTOCOL_CLASSES
 
 IGNORE_INDEX = 255
 
@@ -38,7 +39,7 @@ def read_image_list(path: Path) -> list[str]:
     return [Path(n).stem if Path(n).suffix.lower() in (".jpg", ".png", ".jpeg") else n for n in names]
 
 
-def _labels(path: Path, shape, known: dict[int, int], dataset: str) -> np.ndarray:
+def _labels(path: Path, shape, known: dict[int, int], dataset: str, names: dict[int, str] | None = None) -> np.ndarray:
     mask = read_mask(path)
     if mask.shape != shape:
         raise ImageError(f"{path}: the mask is {mask.shape[1]}x{mask.shape[0]} but its image is "
@@ -46,7 +47,7 @@ def _labels(path: Path, shape, known: dict[int, int], dataset: str) -> np.ndarra
     values = np.unique(mask)
     unknown = [int(v) for v in values if int(v) not in known]
     if unknown:
-        ids = ", ".join(f"{k} {v}" for k, v in _LABEL_NAMES[dataset].items())
+        ids = ", ".join(f"{k} {v}" for k, v in (names or _LABEL_NAMES[dataset]).items())
         raise ImageError(f"{path}: labels {', '.join(map(str, unknown))} are not {dataset} ids ({ids})")
     lut = np.full(256, IGNORE_INDEX, np.uint8)
     for source, target in known.items():
@@ -226,13 +227,15 @@ class ImageFolder:
     """Any tree of images with label masks beside it: ``mask_dir`` mirrors ``image_dir``.
 
     The mask of ``image_dir/a/b.jpg`` is ``mask_dir/a/b<mask_suffix>.png`` (or ``b.png``);
-    labels 0 obstacle, 1 water, 2 sky, and 4 or 255 ignored.  ``imu_dir`` mirrors it with
-    0/1 horizon masks.
+    its labels are the ids of ``classes`` (a model card's class names; default 0 obstacle,
+    1 water, 2 sky), and 255 (and 4, when it is no class) are ignored.  ``imu_dir`` mirrors
+    it with 0/1 horizon masks.
     """
 
     SUFFIXES = (".jpg", ".jpeg", ".png")
 
-    def __init__(self, image_dir, mask_dir=None, imu_dir=None, mask_suffix: str = "m"):
+    def __init__(self, image_dir, mask_dir=None, imu_dir=None, mask_suffix: str = "m",
+                 classes: tuple[str, ...] | None = None):
         self.image_dir = Path(image_dir)
         if not self.image_dir.is_dir():
             raise DatasetError(f"{self.image_dir}: image folder not found")
@@ -244,6 +247,11 @@ class ImageFolder:
         self.imu_dir = Path(imu_dir) if imu_dir else None
         self.mask_suffix = mask_suffix
         self.names = [str(f.with_suffix("")) for f in self.files]
+        self.label_names = dict(enumerate(classes or PROTOCOL_CLASSES))
+        self.known = {i: i for i in self.label_names}
+        for ignored in (4, IGNORE_INDEX):
+            if ignored not in self.known:
+                self.label_names[ignored], self.known[ignored] = "ignore", IGNORE_INDEX
 
     def __len__(self) -> int:
         return len(self.files)
@@ -263,14 +271,11 @@ class ImageFolder:
         item = {"name": self.names[index], "image": image, "labels": None, "imu": None}
         if self.mask_dir is not None:
             path = self._mask_path(relative)
-            item["labels"] = _labels(path, image.shape[:2], _FOLDER_LABELS, "folder")
+            item["labels"] = _labels(path, image.shape[:2], self.known, "folder", self.label_names)
         if self.imu_dir is not None:
             item["imu"] = _imu(self.imu_dir / relative.with_suffix(".png"), image.shape[:2])
         return item
 
-
-_LABEL_NAMES["folder"] = {0: "obstacle", 1: "water", 2: "sky", 4: "ignore", 255: "ignore"}
-_FOLDER_LABELS = {0: 0, 1: 1, 2: 2, 4: IGNORE_INDEX, 255: IGNORE_INDEX}
 
 
 def validate(dataset, progress=None) -> dict[int, str]:

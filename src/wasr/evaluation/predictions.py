@@ -1,8 +1,6 @@
 """Reading prediction masks: colour PNGs in the known palettes, or label PNGs.
 
-Palettes (WASR_SPEC.md section 1), each as (obstacle, water, sky) RGB:
-``lars`` (LaRS and the PyTorch WaSR), ``mods`` (the MODS evaluator's defaults) and
-``modd2`` (the TensorFlow WaSR's output).
+Palettes: :data:`wasr.palettes.PALETTES` (``lars``, ``mods``, ``modd2``).
 
 Every file is checked against the palette, given or detected: the MODS and MODD2 toolkits
 count any other colour (or label value) as obstacle, which turns a mask in the wrong
@@ -20,12 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..imageio import ImageError
-
-PALETTES = {
-    "lars": ((247, 195, 37), (41, 167, 224), (90, 75, 164)),
-    "mods": ((0, 0, 0), (255, 0, 0), (0, 255, 0)),
-    "modd2": ((246, 193, 59), (51, 168, 222), (69, 78, 161)),
-}
+from ..palettes import PALETTES
 CLASSES = "0 obstacle, 1 water, 2 sky"
 WRONG = 255  # the label of a pixel counted as wrong (LaRS), never a class
 

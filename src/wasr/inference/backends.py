@@ -1,11 +1,12 @@
 """Inference backends: one built network run by PyTorch, ONNX Runtime or OpenVINO.
 
-Every backend maps a normalised B x 3 x H x W batch (and, for ``_imu`` models, a
-B x H x W horizon mask) at the working size to the stride-4 float32 logits:
+Every backend maps a normalised B x 3 x H x W batch (and, for models with IMU input, a
+B x H x W horizon mask) at the working size to the float32 logits:
 
 - ``torch``: float32 eager PyTorch, the reference;
 - ``torch-bf16``: bfloat16 autocast with channels-last memory (AMX CPUs, GPUs);
-- ``onnxruntime``: the network exported to ONNX (:mod:`.export`), CPU, float32;
+- ``onnxruntime``: the network exported to ONNX (:func:`.export.write_onnx`, without its
+  parity check), CPU, float32;
 - ``openvino`` / ``openvino-bf16``: the network converted by OpenVINO's PyTorch frontend
   and compiled for the CPU with the float32 or the bfloat16 inference-precision hint.
 
@@ -23,6 +24,7 @@ from pathlib import Path
 import torch
 
 from ..errors import InputError
+from .export import LogitsOnly, example_inputs, write_onnx
 
 BACKENDS = ("torch", "torch-bf16", "onnxruntime", "openvino", "openvino-bf16")
 _NEEDS = {"onnxruntime": (("onnxruntime", "onnx"), "onnx"),  # backend: (modules, extra)
@@ -47,30 +49,6 @@ def available_backends(device: torch.device) -> tuple[str, ...]:
     return tuple(b for b in BACKENDS if missing(b) is None)
 
 
-class LogitsOnly(torch.nn.Module):
-    """The network's stride-4 logits alone (what export and conversion trace)."""
-
-    def __init__(self, net):
-        super().__init__()
-        self.net = net
-
-    def forward(self, image, imu_mask=None):
-        return self.net(image, imu_mask)["logits"]
-
-
-def example_inputs(net, size: tuple[int, int], batch: int = 1) -> tuple[torch.Tensor, ...]:
-    """A normalised batch of generated scenes at ``size`` (W, H), with its horizon masks for IMU models."""
-    from ..data.synthetic import generate_scenes
-
-    frames = list(generate_scenes(0, batch, size))
-    mean = torch.tensor(net.config.mean).view(1, 3, 1, 1)
-    std = torch.tensor(net.config.std).view(1, 3, 1, 1)
-    image = (torch.stack([torch.from_numpy(f.image).permute(2, 0, 1) for f in frames]).float() / 255 - mean) / std
-    if not net.config.imu:
-        return (image,)
-    return image, torch.stack([torch.from_numpy(f.horizon) for f in frames]).float()
-
-
 class TorchBackend:
     def __init__(self, net, bf16: bool = False):
         self.net, self.bf16 = net, bf16
@@ -90,18 +68,20 @@ def _feeds(x: torch.Tensor, imu) -> list:
 
 
 class OnnxRuntimeBackend:
-    """The network exported to a temporary ONNX file, run by ONNX Runtime on the CPU."""
+    """The network exported to a temporary ONNX file, run by ONNX Runtime on the CPU.
+
+    The export is not checked here: ``backend="auto"`` measures every backend's agreement
+    with float32 PyTorch itself, and ``wasr export`` checks the files it writes.
+    """
 
     def __init__(self, net, size: tuple[int, int]):
         import onnxruntime as ort
 
-        from .export import export_network
-
         options = ort.SessionOptions()
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads leave the cores
         with tempfile.TemporaryDirectory() as folder:
-            report = export_network(net, Path(folder) / "model.onnx", size)
-            self.session = ort.InferenceSession(str(report.path), options, providers=["CPUExecutionProvider"])
+            path, _ = write_onnx(net, Path(folder) / "model.onnx", size)
+            self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         self.names = [i.name for i in self.session.get_inputs()]
 
     def __call__(self, x: torch.Tensor, imu) -> torch.Tensor:

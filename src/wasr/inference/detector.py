@@ -1,8 +1,9 @@
 """``Detector``: any image in; the full-size label map, probabilities, water edge and obstacles out.
 
-Frames of any size are resized to the working size (512x384 for the WaSR family), the
-logits are upsampled bilinearly back to the frame (``align_corners=False``) and the
-label map is post-processed (:mod:`wasr.postprocess`).  The network runs on one of the
+Frames of any size become the network's input by the card's :class:`~wasr.models.Preprocess`
+(resized to the working size, normalised), the logits are upsampled bilinearly back to the
+frame (``align_corners=False``) and the label map, counted as obstacle, water and sky by
+the card, is post-processed (:mod:`wasr.postprocess`).  The network runs on one of the
 backends of :mod:`.backends`.  ``auto`` times every backend available here on the
 working size and takes the fastest one whose argmax agrees with float32 PyTorch on at
 least 99.5% of the pixels of generated scenes (float32 PyTorch itself always qualifies);
@@ -21,12 +22,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..data.synthetic import generate_scenes
 from ..errors import InputError, MissingPackage
 from ..files import sha256
 from ..geometry import Calibration, horizon_mask
 from ..imageio import read_image
-from ..models import build_model
-from ..models.contract import check_size
+from ..models import Preprocess, build_model, weights_file
 from ..postprocess import Scene, postprocess
 from . import backends as runtimes
 
@@ -38,9 +39,9 @@ log = logging.getLogger(__name__)
 class Detection:
     """One frame's result, at the frame's own size."""
 
-    labels: np.ndarray  # uint8 (H, W): 0 obstacle, 1 water, 2 sky
-    scene: Scene  # water region, water edge, obstacles
-    probabilities: np.ndarray | None = None  # float32 (3, H, W) when asked for
+    labels: np.ndarray  # uint8 (H, W): the card's class ids (WaSR: 0 obstacle, 1 water, 2 sky)
+    scene: Scene  # water region, water edge, obstacles (the classes as the card counts them)
+    probabilities: np.ndarray | None = None  # float32 (classes, H, W) when asked for
     imu: np.ndarray | None = None  # the horizon mask used, (H, W)
 
 
@@ -79,21 +80,23 @@ def as_rgb(image, channels: str = "rgb") -> np.ndarray:
 
 
 class Detector:
-    """A registered model (WaSR or a baseline) ready to run on frames of any size."""
+    """A registered model (WaSR or a baseline) ready to run on frames of any size.
+
+    ``size`` (width, height) is the working size; None: the card's.  ``weights``: a file, or
+    ``"published"`` for the weights the card names.
+    """
 
     def __init__(self, model: str = "wasr_resnet18_imu", weights=None, backend: str = "auto", device: str = "auto",
-                 size: tuple[int, int] = (512, 384)):
+                 size: tuple[int, int] | None = None):
         if device == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         self.device = torch.device(device)
-        self.size = tuple(int(v) for v in size)
         self.net = build_model(model, weights=weights).eval().to(self.device)
-        check_size(self.size[1], self.size[0], self.net.size_multiple, self.net.size_reason)
         self.config = self.net.config
-        self.weights = Path(weights) if weights is not None else None
+        self.preprocess = Preprocess(self.config, size)
+        self.size = self.preprocess.size
+        self.weights = Path(weights_file(model, weights)) if weights is not None else None
         self._weights_digest = None
-        self.mean = torch.tensor(self.config.mean, device=self.device).view(1, 3, 1, 1)
-        self.std = torch.tensor(self.config.std, device=self.device).view(1, 3, 1, 1)
         if backend != "auto":
             reason = runtimes.missing(backend)
             if reason:
@@ -135,10 +138,7 @@ class Detector:
 
     def _choose(self, candidates, repeats: int = 3) -> str:
         """The fastest of ``candidates`` whose agreement with float32 passes (see the module notes)."""
-        from ..data.synthetic import generate_scenes
-
-        frame = next(generate_scenes(0, 1, self.size))
-        x, imu = self.prepare(frame.image), self.prepare_imu(frame.horizon) if self.config.imu else None
+        x, imu = self.probe_inputs(1)[0]
         timings = {}
         for backend in candidates:
             run = self._runner(backend)
@@ -164,14 +164,12 @@ class Detector:
 
     # -- inputs ---------------------------------------------------------------------------
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
-        """An RGB frame resized to the working size and normalised: 1 x 3 x H x W."""
-        import cv2
+        """An RGB frame as the network's input (:class:`~wasr.models.Preprocess`): 1 x 3 x H x W."""
+        return self.preprocess.images([rgb], self.device)
 
-        w, h = self.size
-        interpolation = cv2.INTER_AREA if rgb.shape[1] > w else cv2.INTER_LINEAR
-        small = cv2.resize(rgb, (w, h), interpolation=interpolation)
-        x = torch.from_numpy(small).to(self.device).permute(2, 0, 1)[None].float() / 255
-        return (x - self.mean) / self.std
+    def probe_inputs(self, frames: int) -> list[tuple[torch.Tensor, torch.Tensor | None]]:
+        """Inputs of generated scenes at the working size, on which backends are timed and compared."""
+        return [(self.prepare(f.image), self.prepare_imu(f.horizon)) for f in generate_scenes(0, frames, self.size)]
 
     def _imu(self, frame_size, imu_mask, roll, pitch, calibration) -> np.ndarray | None:
         if not self.config.imu:
@@ -179,7 +177,7 @@ class Detector:
         if imu_mask is None:
             if roll is None or pitch is None or calibration is None:
                 raise InputError(f"{self.config.name} needs a horizon mask: give imu_mask, or roll, pitch and a "
-                                 f"calibration (or use {self.config.name.removesuffix('_imu')!r})")
+                                 f"calibration (or use {self.config.pair!r})")
             camera = calibration if isinstance(calibration, Calibration) else Calibration(np.asarray(calibration))
             camera = camera.for_size(frame_size) if camera.size else camera
             imu_mask = horizon_mask(roll, pitch, camera.K, frame_size, camera.dist)
@@ -190,13 +188,8 @@ class Detector:
         return (imu_mask > 0).astype(np.uint8) if imu_mask.dtype != np.uint8 else np.minimum(imu_mask, 1)
 
     def prepare_imu(self, mask: np.ndarray | None):
-        """A horizon mask resized (nearest) to the working size: 1 x H x W, or None."""
-        import cv2
-
-        if mask is None:
-            return None
-        small = cv2.resize(mask, self.size, interpolation=cv2.INTER_NEAREST)
-        return torch.from_numpy(small).to(self.device)[None]
+        """A horizon mask as the network's input: 1 x H x W, or None (no mask, or no IMU input)."""
+        return self.preprocess.horizons(None if mask is None else [mask], self.device)
 
     # -- running --------------------------------------------------------------------------
     def logits(self, x: torch.Tensor, imu, backend: str | None = None) -> torch.Tensor:
@@ -213,7 +206,7 @@ class Detector:
         full = F.interpolate(logits, size=(h, w), mode="bilinear", align_corners=False)
         labels = full.argmax(1)[0].to(torch.uint8).cpu().numpy()
         probs = torch.softmax(full, 1)[0].cpu().numpy() if probabilities else None
-        return Detection(labels, postprocess(labels, min_area=min_area), probs, imu)
+        return Detection(labels, postprocess(self.config.protocol_labels(labels), min_area=min_area), probs, imu)
 
     def detect_batch(self, images, imu_masks=None, channels: str = "rgb") -> list[Detection]:
         """Several frames of one size in one forward pass."""
@@ -222,20 +215,15 @@ class Detector:
             raise ValueError("detect_batch needs frames of one size; call detect for mixed sizes")
         h, w = frames[0].shape[:2]
         masks = [self._imu((w, h), m, None, None, None) for m in (imu_masks or [None] * len(frames))]
-        x = torch.cat([self.prepare(f) for f in frames])
-        imu = torch.cat([self.prepare_imu(m) for m in masks]) if self.config.imu else None
+        x, imu = self.preprocess(frames, masks, self.device)
         full = F.interpolate(self.logits(x, imu), size=(h, w), mode="bilinear", align_corners=False)
         labels = full.argmax(1).to(torch.uint8).cpu().numpy()
-        return [Detection(lab, postprocess(lab), None, m) for lab, m in zip(labels, masks)]
+        return [Detection(lab, postprocess(self.config.protocol_labels(lab)), None, m) for lab, m in zip(labels, masks)]
 
     def measure_agreement(self, backend: str, frames: int = 2) -> float:
         """Share of pixels whose class ``backend`` gives as float32 does, on generated scenes."""
-        from ..data.synthetic import generate_scenes
-
         agree = total = 0
-        for frame in generate_scenes(0, frames, self.size):
-            x = self.prepare(frame.image)
-            imu = self.prepare_imu(frame.horizon) if self.config.imu else None
+        for x, imu in self.probe_inputs(frames):
             reference = self.logits(x, imu, "torch").argmax(1)
             other = self.logits(x, imu, backend).argmax(1)
             agree += int((reference == other).sum())

@@ -1,10 +1,11 @@
-"""ONNX export of a registered model, with a parity check against PyTorch float32.
+"""ONNX export of a registered model (:func:`write_onnx`), and the export with a parity check
+against PyTorch float32 (:func:`export_network`, :func:`export_onnx`).
 
-The graph takes ``image`` (B x 3 x H x W, normalised float32) and, for ``_imu`` models,
-``imu_mask`` (B x H x W float32, 1 below the horizon) and returns the ``logits`` (stride 4 for
-WaSR, the model's own output stride for the baselines).
-The batch axis is dynamic; H and W are fixed at export unless ``dynamic_size``.  No
-resize in the network is antialiased, so every op exports to standard ONNX.
+The graph takes ``image`` (B x 3 x H x W, normalised float32) and, for models with IMU
+input, ``imu_mask`` (B x H x W float32, 1 below the horizon) and returns the ``logits``
+at the card's output stride.  The batch axis is dynamic; H and W are fixed at export
+(the card's working size unless given) unless ``dynamic_size``.  No resize in the
+network is antialiased, so every op exports to standard ONNX.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..models import build_model
-from .backends import LogitsOnly, example_inputs
+from ..data.synthetic import generate_scenes
+from ..models import Preprocess, build_model
 
 
 @dataclass
@@ -28,18 +29,36 @@ class ExportReport:
     argmax_agreement: float
 
 
-def export_onnx(model: str, path, weights=None, size: tuple[int, int] = (512, 384), dynamic_size: bool = False,
+class LogitsOnly(torch.nn.Module):
+    """The network's logits alone (what export and conversion trace)."""
+
+    def __init__(self, net):
+        super().__init__()
+        self.net = net
+
+    def forward(self, image, imu_mask=None):
+        return self.net(image, imu_mask)["logits"]
+
+
+def example_inputs(net, size: tuple[int, int] | None = None, batch: int = 1) -> tuple[torch.Tensor, ...]:
+    """A batch of generated scenes at ``size`` (W, H; None: the card's) as the network's input,
+    with its horizon masks (float32) for models with IMU input."""
+    preprocess = Preprocess(net.config, size)
+    frames = list(generate_scenes(0, batch, preprocess.size))
+    image, imu = preprocess([f.image for f in frames], [f.horizon for f in frames])
+    return (image,) if imu is None else (image, imu.float())
+
+
+def export_onnx(model: str, path, weights=None, size: tuple[int, int] | None = None, dynamic_size: bool = False,
                 opset: int = 17) -> ExportReport:
     """Write ``model`` (with ``weights``) as ONNX to ``path`` and check it with ONNX Runtime."""
     return export_network(build_model(model, weights=weights), path, size, dynamic_size, opset)
 
 
-def export_network(net: torch.nn.Module, path, size: tuple[int, int] = (512, 384), dynamic_size: bool = False,
-                   opset: int = 17) -> ExportReport:
-    """Export a built WaSR network (its current weights) and check it with ONNX Runtime."""
-    import onnxruntime as ort
-
-    wrapper = LogitsOnly(net).eval()
+def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, dynamic_size: bool = False,
+               opset: int = 17) -> tuple[Path, tuple[torch.Tensor, ...]]:
+    """Export a built network (its current weights) to ``path``, atomically; return the path and
+    the example inputs it was traced with."""
     args = example_inputs(net, size)
     imu = args[1] if len(args) > 1 else None
     names = ["image", "imu_mask"][:len(args)]
@@ -48,7 +67,7 @@ def export_network(net: torch.nn.Module, path, size: tuple[int, int] = (512, 384
         axes["imu_mask"] = {0: "batch"}
     if dynamic_size:
         axes["image"].update({2: "height", 3: "width"})
-        axes["logits"].update({2: "height4", 3: "width4"})
+        axes["logits"].update({2: "logits_height", 3: "logits_width"})
         if imu is not None:
             axes["imu_mask"].update({1: "height", 2: "width"})
     path = Path(path)
@@ -57,16 +76,24 @@ def export_network(net: torch.nn.Module, path, size: tuple[int, int] = (512, 384
     try:
         with warnings.catch_warnings():  # the tracer notes the (static) shape checks of the forward
             warnings.simplefilter("ignore")
-            torch.onnx.export(wrapper, args, str(temporary), input_names=names, output_names=["logits"],
-                              dynamic_axes=axes, opset_version=opset, dynamo=False)
+            torch.onnx.export(LogitsOnly(net).eval(), args, str(temporary), input_names=names,
+                              output_names=["logits"], dynamic_axes=axes, opset_version=opset, dynamo=False)
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)
+    return path, args
+
+
+def export_network(net: torch.nn.Module, path, size: tuple[int, int] | None = None, dynamic_size: bool = False,
+                   opset: int = 17) -> ExportReport:
+    """Export a built network (:func:`write_onnx`) and check the file with ONNX Runtime against PyTorch."""
+    import onnxruntime as ort
+
+    path, args = write_onnx(net, path, size, dynamic_size, opset)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    feeds = {name: a.numpy() for name, a in zip(names, args)}
-    onnx_logits = session.run(None, feeds)[0]
+    onnx_logits = session.run(None, {i.name: a.numpy() for i, a in zip(session.get_inputs(), args)})[0]
     with torch.inference_mode():
-        reference = wrapper(*args).numpy()
+        reference = LogitsOnly(net).eval()(*args).numpy()
     error = float(np.abs(onnx_logits - reference).max() / max(np.abs(reference).max(), 1e-12))
     agreement = float((onnx_logits.argmax(1) == reference.argmax(1)).mean())
     return ExportReport(path, error, agreement)

@@ -1,10 +1,13 @@
-"""The model family: blocks, encoders, decoders, the registry and checkpoints."""
+"""The model family: cards, blocks, encoders, decoders, the registry, preprocessing and checkpoints."""
 
+from .card import LabelClass, ModelCard, PublishedWeights, Reported
 from .checkpoints import CheckpointError, read_state_dict, save_weights
-from .config import ModelConfig
-from .registry import build_model, fitting_models, get_config, list_models, load_weights, model_of
+from .preprocess import Preprocess
+from .registry import (build_model, fitting_models, get_config, list_models, load_weights, model_of, register_model,
+                       weights_file)
 from .wasr import WaSR
 from . import bisenet, deeplab, pspnet, segnet  # noqa: E402,F401  (registers the baselines)
 
-__all__ = ["CheckpointError", "ModelConfig", "WaSR", "build_model", "fitting_models",
-           "get_config", "list_models", "load_weights", "model_of", "read_state_dict", "save_weights"]
+__all__ = ["CheckpointError", "LabelClass", "ModelCard", "Preprocess", "PublishedWeights", "Reported", "WaSR",
+           "build_model", "fitting_models", "get_config", "list_models", "load_weights", "model_of",
+           "read_state_dict", "register_model", "save_weights", "weights_file"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .config import ModelConfig
+from .card import ModelCard, Reported
 from .contract import check_image
 
 #: Light encoders of the ResNet baselines for CPU work; the plain names are the paper's networks.
@@ -17,19 +17,15 @@ class Baseline(nn.Module):
 
     ``forward(image, imu_mask=None)`` ignores ``imu_mask`` (no baseline fuses IMU data) and
     returns ``{"logits": ..., "aux": encoder layer3 features}`` (``aux`` where
-    ``config.aux``).
+    the card says so).
     """
 
-    size_multiple = 1  # every size works; SegNet's unpooling needs more
-    size_reason = ""
-    has_aux = True  # the encoder has a layer3 for the separation loss
-
-    def __init__(self, config: ModelConfig):
+    def __init__(self, config: ModelCard):
         super().__init__()
         self.config = config
 
     def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        check_image(self.config.name, image, self.size_multiple, self.size_reason)
+        check_image(self.config, image)
         features = self.backbone(image)
         out = {"logits": self.decode(image, features)}
         if self.config.aux:
@@ -43,10 +39,18 @@ def conv_bn_relu(in_channels: int, out_channels: int, kernel: int = 3, stride: i
                          nn.BatchNorm2d(out_channels), nn.ReLU(inplace=True))
 
 
-def register_baseline(name: str, cls: type[Baseline], encoder: str, light: bool = True) -> None:
-    """Register ``name`` (the paper's encoder) and, with ``light``, ``name_resnet18``."""
+def register_baseline(name: str, cls: type[Baseline], encoder: str, output_stride: int, light: bool = True,
+                      reported: tuple[Reported, ...] = (), **card) -> None:
+    """Register ``name`` (the paper's encoder) and, with ``light``, ``name_resnet18``.
+
+    ``card``: further :class:`~.card.ModelCard` fields (``size_multiple``, ``size_reason``, ``aux``).
+    """
     from .registry import register_model
 
-    register_model(ModelConfig(name, encoder, imu=False, aux=cls.has_aux), cls)
+    origin = "a comparison network of the WaSR paper (its Table I), written here"
+    register_model(ModelCard(name, name, encoder, output_stride=output_stride, origin=origin, reported=reported,
+                             **card), cls)
     if light:
-        register_model(ModelConfig(f"{name}_{LIGHT_ENCODER}", LIGHT_ENCODER, imu=False, aux=cls.has_aux), cls)
+        register_model(ModelCard(f"{name}_{LIGHT_ENCODER}", name, LIGHT_ENCODER, output_stride=output_stride,
+                                 origin=f"{name} on a {LIGHT_ENCODER} encoder, for CPU work and the tests", **card),
+                       cls)

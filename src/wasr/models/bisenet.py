@@ -18,7 +18,7 @@ from torch import nn
 
 from .baseline import Baseline, conv_bn_relu, register_baseline
 from .blocks import AttentionRefinementModule
-from .config import ModelConfig
+from .card import ModelCard, paper_modd2
 from .encoders import ResNetEncoder
 
 SPATIAL_CHANNELS = (64, 128, 256)
@@ -43,7 +43,7 @@ class FeatureFusion(nn.Module):
 class BiSeNet(Baseline):
     """BiSeNet with a ResNet context path: logits at stride 8."""
 
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = ResNetEncoder(config.encoder, imagenet=imagenet, output_stride=32)
         channels = self.backbone.channels
@@ -65,4 +65,5 @@ class BiSeNet(Baseline):
         return self.classifier(self.ffm(spatial, *up))
 
 
-register_baseline("bisenet", BiSeNet, "resnet18", light=False)
+register_baseline("bisenet", BiSeNet, "resnet18", 8, light=False,
+                  reported=(paper_modd2("BiSeNet", 12.4, 19.2, 5699, 1894, 618, 81.9),))

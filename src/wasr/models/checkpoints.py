@@ -21,9 +21,9 @@ from safetensors import safe_open
 from safetensors.torch import save
 from torch import nn
 
-from ..files import write_bytes_atomic
-from .config import ModelConfig
 from ..errors import InputError
+from ..files import write_bytes_atomic
+from .card import ModelCard
 
 _PREFIXES = ("module.", "model.")  # DDP wrappers, the LightningModule's attribute
 _LISTED = 6  # how many keys an explanation names per kind of problem
@@ -104,15 +104,19 @@ def _shape(t: torch.Tensor) -> str:
     return "x".join(map(str, t.shape)) or "scalar"
 
 
-def layout_problems(expected: Mapping[str, torch.Tensor], found: Mapping[str, torch.Tensor]) -> list[str]:
-    """Describe how ``found`` differs from ``expected`` in keys and shapes; empty when it fits."""
+def layout_problems(expected: Mapping[str, torch.Tensor], found: Mapping[str, torch.Tensor],
+                    dtypes: bool = False) -> list[str]:
+    """Describe how ``found`` differs from ``expected`` in keys and shapes (and with ``dtypes``
+    the tensors' dtypes); empty when it fits."""
     missing = [k for k in expected if k not in found]
     unexpected = [k for k in found if k not in expected]
     shapes = [f"{k}: file {_shape(found[k])}, model {_shape(v)}"
               for k, v in expected.items() if k in found and found[k].shape != v.shape]
+    types = [f"{k}: file {found[k].dtype}, model {v.dtype}"
+             for k, v in expected.items() if dtypes and k in found and found[k].dtype != v.dtype]
     problems = []
     for label, items in (("missing keys", missing), ("unexpected keys", unexpected),
-                         ("shape mismatches", shapes)):
+                         ("shape mismatches", shapes), ("dtype mismatches", types)):
         if items:
             more = f", ... ({len(items) - _LISTED} more)" if len(items) > _LISTED else ""
             problems.append(f"{label} ({len(items)}): {'; '.join(items[:_LISTED])}{more}")
@@ -120,12 +124,13 @@ def layout_problems(expected: Mapping[str, torch.Tensor], found: Mapping[str, to
 
 
 def load_strict(module: nn.Module, state: Mapping[str, torch.Tensor], source: str,
-                target: str, hint: Callable[[], str] | None = None) -> None:
-    """Load ``state`` into ``module`` only if every key and shape matches, else explain.
+                target: str, hint: Callable[[], str] | None = None, dtypes: bool = False) -> None:
+    """Load ``state`` into ``module`` only if every key and shape (with ``dtypes`` every dtype
+    too) matches, else explain.
 
     ``hint`` is called on a mismatch only, for advice appended to the error.
     """
-    problems = layout_problems(module.state_dict(), state)
+    problems = layout_problems(module.state_dict(), state, dtypes)
     if problems:
         lines = [f"{source} does not fit {target}:"] + [f"  {p}" for p in problems]
         raise CheckpointError("\n".join(lines + ([hint()] if hint else [])))
@@ -135,11 +140,11 @@ def load_strict(module: nn.Module, state: Mapping[str, torch.Tensor], source: st
 def save_weights(model: nn.Module, path: str | os.PathLike) -> Path:
     """Write ``model``'s weights and metadata as safetensors, atomically; return the path."""
     config = getattr(model, "config", None)
-    if not isinstance(config, ModelConfig):
+    if not isinstance(config, ModelCard):
         raise TypeError("save_weights needs a model made by wasr.build_model (it carries the "
                         "architecture name and preprocessing written into the file)")
     path = Path(path)
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     metadata = {"format": "wasr", "format_version": "1", "architecture": config.name}
-    metadata.update({k: json.dumps(v) for k, v in config.to_dict().items() if k != "name"})
+    metadata.update({k: json.dumps(v) for k, v in config.metadata().items()})
     return write_bytes_atomic(path, save(state, metadata=metadata))

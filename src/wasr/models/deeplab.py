@@ -25,7 +25,7 @@ from torchvision.models.segmentation.deeplabv3 import ASPP, DeepLabHead
 
 from .baseline import Baseline, conv_bn_relu, register_baseline
 from .blocks import ASPPv2, PooledBatchNorm2d
-from .config import ModelConfig
+from .card import ModelCard, paper_modd2
 from .decoders import CLASSIFIER_RATES
 from .encoders import ResNetEncoder
 
@@ -42,7 +42,7 @@ def _safe_image_pooling(aspp: ASPP) -> ASPP:
 class DeepLabV2(Baseline):
     """DeepLab-v2 (ResNet, ASPP-L, no CRF): logits at stride 8."""
 
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = ResNetEncoder(config.encoder, imagenet=imagenet, output_stride=8)
         self.aspp = ASPPv2(self.backbone.channels["out"], CLASSIFIER_RATES, len(config.classes))
@@ -54,7 +54,7 @@ class DeepLabV2(Baseline):
 class DeepLabV3(Baseline):
     """DeepLabv3 with torchvision's head: logits at stride 8."""
 
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = ResNetEncoder(config.encoder, imagenet=imagenet, output_stride=8)
         self.decoder = DeepLabHead(self.backbone.channels["out"], len(config.classes))
@@ -67,7 +67,7 @@ class DeepLabV3(Baseline):
 class DeepLabV3Plus(Baseline):
     """DeepLabv3+ (ResNet encoder at stride 16, the layer1 decoder): logits at stride 4."""
 
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = ResNetEncoder(config.encoder, imagenet=imagenet, output_stride=16)
         channels = self.backbone.channels
@@ -84,6 +84,8 @@ class DeepLabV3Plus(Baseline):
         return self.classifier(self.fuse(torch.cat([self.reduce(skip), context], dim=1)))
 
 
-register_baseline("deeplabv2", DeepLabV2, "resnet101")
-register_baseline("deeplabv3", DeepLabV3, "resnet101")
-register_baseline("deeplabv3plus", DeepLabV3Plus, "resnet101")
+register_baseline("deeplabv2", DeepLabV2, "resnet101", 8,
+                  reported=(paper_modd2("DeepLab2 no CRF", 12.8, 21.4, 3946, 227, 2371, 75.2),))
+register_baseline("deeplabv3", DeepLabV3, "resnet101", 8)
+register_baseline("deeplabv3plus", DeepLabV3Plus, "resnet101", 4,
+                  reported=(paper_modd2("DeepLab3+", 14.1, 20.9, 5311, 2935, 1006, 72.9),))

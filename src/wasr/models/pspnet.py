@@ -16,7 +16,7 @@ from torch import nn
 
 from .baseline import Baseline, conv_bn_relu, register_baseline
 from .blocks import PooledBatchNorm2d
-from .config import ModelConfig
+from .card import ModelCard, paper_modd2
 from .encoders import ResNetEncoder
 
 BINS = (1, 2, 3, 6)
@@ -68,7 +68,7 @@ class PyramidPooling(nn.Module):
 class PSPNet(Baseline):
     """PSPNet on a dilated ResNet: logits at stride 8."""
 
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = ResNetEncoder(config.encoder, imagenet=imagenet, output_stride=8)
         self.pyramid = PyramidPooling(self.backbone.channels["out"])
@@ -79,4 +79,5 @@ class PSPNet(Baseline):
         return self.head(self.pyramid(features["out"]))
 
 
-register_baseline("pspnet", PSPNet, "resnet101")
+register_baseline("pspnet", PSPNet, "resnet101", 8,
+                  reported=(paper_modd2("PSPNet", 13.8, 16.0, 5886, 4359, 431, 71.1),))

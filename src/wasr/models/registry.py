@@ -11,19 +11,22 @@ from functools import lru_cache
 import torch
 from torch import nn
 
+from ..errors import InputError
+from .card import ModelCard
 from .checkpoints import CheckpointError, layout_problems, load_strict, read_state_dict
-from .config import ModelConfig
 from .encoders import PRETRAINED, pretrained_state_dict, pretrained_weights
+from .hub import PUBLISHED, published_file
 
-Builder = Callable[[ModelConfig, bool], nn.Module]  # (config, imagenet backbone) -> model
-_REGISTRY: dict[str, tuple[ModelConfig, Builder]] = {}
+Builder = Callable[[ModelCard, bool], nn.Module]  # (card, imagenet backbone) -> model
+_REGISTRY: dict[str, tuple[ModelCard, Builder]] = {}
 
 
-def register_model(config: ModelConfig, builder: Builder) -> None:
-    """Add a model under ``config.name``; the builder gets the config and an ImageNet flag."""
-    if config.name in _REGISTRY:
-        raise ValueError(f"model {config.name!r} is registered already")
-    _REGISTRY[config.name] = (config, builder)
+def register_model(card: ModelCard, builder: Builder) -> None:
+    """Add a model under ``card.name``; the builder gets the card and an ImageNet flag and
+    returns an ``nn.Module`` with the card as ``.config`` and the encoder as ``.backbone``."""
+    if card.name in _REGISTRY:
+        raise ValueError(f"model {card.name!r} is registered already")
+    _REGISTRY[card.name] = (card, builder)
 
 
 def list_models(pattern: str = "*") -> list[str]:
@@ -31,8 +34,8 @@ def list_models(pattern: str = "*") -> list[str]:
     return [name for name in _REGISTRY if fnmatch.fnmatchcase(name, pattern)]
 
 
-def get_config(name: str) -> ModelConfig:
-    """The ``ModelConfig`` of a registered model name."""
+def get_config(name: str) -> ModelCard:
+    """The card (:class:`~.card.ModelCard`) of a registered model name."""
     if name not in _REGISTRY:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
@@ -57,6 +60,8 @@ def fitting_models(state: dict[str, torch.Tensor]) -> list[str]:
 
 def model_of(weights: os.PathLike | str) -> str:
     """The registered model a checkpoint holds: the architecture its file records, else the one it fits."""
+    if str(weights) == PUBLISHED:
+        raise InputError("weights 'published' are the published weights of a model: name the model (--model)")
     state, metadata = read_state_dict(weights)
     said = metadata.get("architecture")
     if said in _REGISTRY:
@@ -80,12 +85,19 @@ def _fit_hint(path: os.PathLike | str, state: dict[str, torch.Tensor], metadata:
     return "\n".join(lines)
 
 
-def load_weights(model: nn.Module, path: str | os.PathLike) -> dict[str, str]:
-    """Load a checkpoint into a registry model, strictly; return the file's metadata."""
+def load_weights(model: nn.Module, path: str | os.PathLike, dtypes: bool = False) -> dict[str, str]:
+    """Load a checkpoint into a registry model, strictly (with ``dtypes`` the tensors' dtypes
+    too); return the file's metadata."""
     state, metadata = read_state_dict(path)
     load_strict(model, state, str(path), model.config.name,
-                hint=lambda: _fit_hint(path, state, metadata))
+                hint=lambda: _fit_hint(path, state, metadata), dtypes=dtypes)
     return metadata
+
+
+def weights_file(name: str, weights: str | os.PathLike) -> str | os.PathLike:
+    """The file ``weights`` names for model ``name``: ``"published"`` is the card's published
+    weights (downloaded once into torch hub's cache), anything else a path."""
+    return published_file(get_config(name)) if str(weights) == PUBLISHED else weights
 
 
 def load_backbone_weights(backbone: nn.Module, path: str | os.PathLike) -> None:
@@ -103,7 +115,8 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     """Build a registered model, optionally loading a checkpoint or encoder weights.
 
     ``weights``: a published ``.pth``, a Lightning checkpoint of this project, or a
-    ``.safetensors`` file from :func:`wasr.save_weights`; loading is strict.
+    ``.safetensors`` file from :func:`wasr.save_weights`; loading is strict.  ``"published"``
+    downloads the weights the card names into torch hub's cache (once; see :mod:`.hub`).
     ``backbone_weights``: ``"imagenet"`` or ``"coco"`` (torchvision's weights API: the
     ImageNet classifier, or the backbone of DeepLabV3 trained on COCO, as the published
     recipe starts), or a local file (a torchvision ResNet/VGG or a DeepLabV3 state dict).
@@ -122,9 +135,10 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
-        load_weights(model, weights)
+        load_weights(model, weights_file(name, weights),
+                     dtypes=str(weights) == PUBLISHED and config.weights.sha256 is None)
     return model
 
 
 __all__ = ["CheckpointError", "build_model", "fitting_models", "get_config", "list_models",
-           "load_weights", "model_of", "register_model"]
+           "load_weights", "model_of", "register_model", "weights_file"]

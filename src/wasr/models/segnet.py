@@ -17,7 +17,7 @@ from torch import nn
 from torchvision.models.vgg import cfgs, make_layers
 
 from .baseline import Baseline, conv_bn_relu, register_baseline
-from .config import ModelConfig
+from .card import ModelCard, paper_modd2
 from .encoders import pretrained_state_dict
 
 # (in, out) channels of the decoder's convolutions, deepest stage first
@@ -74,11 +74,7 @@ class VGGEncoder(nn.Module):
 class SegNet(Baseline):
     """SegNet (VGG16-BN encoder, index unpooling decoder): logits at full resolution."""
 
-    size_multiple = 32
-    size_reason = "five 2x2 poolings are undone by unpooling"
-    has_aux = False
-
-    def __init__(self, config: ModelConfig, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False):
         super().__init__(config)
         self.backbone = VGGEncoder(imagenet=imagenet)
         stages = []
@@ -96,4 +92,6 @@ class SegNet(Baseline):
         return x
 
 
-register_baseline("segnet", SegNet, "vgg16_bn", light=False)
+register_baseline("segnet", SegNet, "vgg16_bn", 1, light=False, size_multiple=32,
+                  size_reason="five 2x2 poolings are undone by unpooling", aux=False,
+                  reported=(paper_modd2("SegNet", 13.5, 18.5, 5834, 2139, 483, 81.7),))

@@ -23,7 +23,6 @@ model:
 data:
   train: {format: mastr, root: data/mastr1325, split: train}
   val: {format: mastr, root: data/mastr1325, split: val}
-  size: [512, 384]
   batch_size: 3
   workers: 4
   samples_per_epoch: 54325

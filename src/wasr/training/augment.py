@@ -281,12 +281,3 @@ class Augment:
                     sample = operation(sample, rng, **params, **extra)
         return sample
 
-
-def resize(sample: Sample, size: tuple[int, int]) -> Sample:
-    """To ``size`` (W, H): area for the image, nearest for labels and horizon mask."""
-    import cv2
-
-    if (sample.image.shape[1], sample.image.shape[0]) == tuple(size):
-        return sample
-    near = lambda a: None if a is None else cv2.resize(a, size, interpolation=cv2.INTER_NEAREST)  # noqa: E731
-    return Sample(cv2.resize(sample.image, size, interpolation=cv2.INTER_AREA), near(sample.labels), near(sample.imu))

@@ -33,7 +33,7 @@ DEFAULTS: dict = {
     "data": {
         "train": {"format": "mastr", "root": None, "split": "train"},
         "val": {"format": "mastr", "root": None, "split": "val"},
-        "size": [512, 384],
+        "size": None,  # [width, height]; null: the model card's working size
         "batch_size": 3,
         "val_batch_size": 3,
         "workers": 2,
@@ -114,6 +114,8 @@ def _text(optional: bool = False):
 
 
 def _size(value):
+    if value is None:
+        return None
     if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_int(v) and v > 0 for v in value)):
         return "[width, height]: two positive integers"
 

@@ -11,12 +11,10 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from ..data.datasets import LaRS, DatasetError, ImageFolder, MaSTr1325, validate
-from .augment import Augment, Sample, resize
+from ..models import Preprocess
+from .augment import Augment, Sample
 
 log = logging.getLogger(__name__)
-
-MEAN = np.array([0.485, 0.456, 0.406], np.float32)
-STD = np.array([0.229, 0.224, 0.225], np.float32)
 
 
 def _path(value) -> Path | None:
@@ -24,8 +22,9 @@ def _path(value) -> Path | None:
     return None if value is None else Path(value).expanduser()
 
 
-def open_dataset(entry: dict, imu: bool):
-    """A dataset from a checked ``data.train``/``data.val`` entry: format mastr, lars or folder."""
+def open_dataset(entry: dict, imu: bool, classes: tuple[str, ...] | None = None):
+    """A dataset from a checked ``data.train``/``data.val`` entry: format mastr, lars or folder
+    (whose masks hold the ids of ``classes``, the model's)."""
     kind = entry.get("format", "mastr")
     if kind == "mastr":
         root = _path(entry.get("root"))
@@ -36,7 +35,7 @@ def open_dataset(entry: dict, imu: bool):
         return LaRS(_path(entry.get("root")))
     if kind == "folder":
         return ImageFolder(_path(entry.get("image_dir")), _path(entry.get("mask_dir")),
-                           _path(entry.get("imu_dir")) if imu else None, entry.get("mask_suffix", "m"))
+                           _path(entry.get("imu_dir")) if imu else None, entry.get("mask_suffix", "m"), classes)
     raise DatasetError(f"data format {kind!r}: choose mastr, lars or folder")
 
 
@@ -56,14 +55,18 @@ def checked(dataset, skip_bad: bool, what: str):
 
 
 class TrainingSet(Dataset):
-    """Items as tensors at the working size, keyed by the sampler's (epoch, round, index).
+    """Items as the network's input at the working size, keyed by the sampler's (epoch, round, index).
 
-    The augmentation of an item is drawn from (seed, epoch, round, index): the same however
-    many workers or ranks load it, and different each time an epoch draws it again.
+    ``preprocess`` (the model card's :class:`~wasr.models.Preprocess`) resizes each item
+    before augmentation and normalises it after, as the Detector prepares a frame; the
+    horizon mask is loaded when the card takes IMU input.  The augmentation of an item is
+    drawn from (seed, epoch, round, index): the same however many workers or ranks load it,
+    and different each time an epoch draws it again.
     """
 
-    def __init__(self, dataset, size, augment: Augment | None, seed: int, imu: bool):
-        self.dataset, self.size, self.augment, self.seed, self.imu = dataset, tuple(size), augment, seed, imu
+    def __init__(self, dataset, preprocess: Preprocess, augment: Augment | None, seed: int):
+        self.dataset, self.preprocess, self.augment, self.seed = dataset, preprocess, augment, seed
+        self.imu = preprocess.card.imu
 
     def __len__(self) -> int:
         return len(self.dataset)
@@ -73,12 +76,12 @@ class TrainingSet(Dataset):
 
     def __getitem__(self, key) -> dict:
         epoch, round_, index = key if isinstance(key, tuple) else (0, 0, key)
-        item = self.dataset[index]
-        sample = resize(Sample(item["image"], item["labels"], item["imu"] if self.imu else None), self.size)
+        item, p = self.dataset[index], self.preprocess
+        sample = Sample(p.resize(item["image"]), p.resize_mask(item["labels"]),
+                        p.resize_mask(item["imu"]) if self.imu else None)
         if self.augment is not None:
             sample = self.augment(sample, np.random.default_rng([self.seed, epoch, round_, index]), self._donor)
-        image = (sample.image.astype(np.float32) / 255 - MEAN) / STD
-        out = {"image": torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))),
+        out = {"image": torch.from_numpy(np.ascontiguousarray(p.normalise(sample.image))),
                "labels": torch.from_numpy(sample.labels.astype(np.int64))}
         if self.imu:
             out["imu"] = torch.from_numpy(sample.imu.astype(np.float32))

@@ -10,26 +10,20 @@ from torch import nn
 from ..errors import InputError
 from ..models import build_model, get_config
 from .losses import CONVOLUTIONS, conv_weights, l2_penalty, wasr_loss
-from .plan import PolyDecay
-
-CLASSES = ("obstacle", "water", "sky")
+from .plan import PolyDecay, group_rates
 
 
 def model_name(config: dict) -> str:
-    """The registered model to train: ``model.imu: false`` picks the no-IMU variant (WaSR_NOIMU)."""
+    """The registered model to train: ``model.imu`` picks the variant with or without IMU input
+    that the card pairs with ``model.name`` (``false``: WaSR_NOIMU)."""
     name = config["model"]["name"]
     imu = config["model"]["imu"]
-    if imu is None:
+    card = get_config(name)
+    if imu is None or imu == card.imu:
         return name
-    plain = name.removesuffix("_imu")
-    name = f"{plain}_imu" if imu else plain
-    get_config(name)  # raises with suggestions when that variant does not exist
-    return name
-
-
-def group_rates(lr: float, decoder_mult: float, bias_mult: float) -> dict[str, float]:
-    """The base rate of each optimizer group, by name."""
-    return {"backbone": lr, "decoder_weights": lr * decoder_mult, "decoder_biases": lr * bias_mult}
+    if card.pair is None:
+        raise InputError(f"model.imu: {name} has no variant {'with' if imu else 'without'} IMU input")
+    return card.pair
 
 
 def parameter_groups(model: torch.nn.Module, lr: float, decoder_mult: float, bias_mult: float) -> list[dict]:
@@ -78,7 +72,10 @@ class WaSRTraining(L.LightningModule):
             raise InputError(f"{self.name} hands on no encoder features for the separation loss: "
                              "set loss.separation_weight: 0")
         self.progress = {"batches": 0}  # shared with the ResumableLoader
-        self._confusion = torch.zeros(3, 3, dtype=torch.long)
+        self.classes = self.model.config.class_names
+        #: what best.ckpt is chosen by: the IoU of the card's first class counted as obstacle
+        self.best_by = f"val/iou_{self.classes[self.model.config.ids_counted_as('obstacle')[0]]}"
+        self._confusion = torch.zeros(len(self.classes), len(self.classes), dtype=torch.long)
 
     def forward(self, image, imu=None):
         return self.model(image, imu)
@@ -86,7 +83,8 @@ class WaSRTraining(L.LightningModule):
     def _loss(self, batch):
         out = self.model(batch["image"], batch.get("imu") if self.imu else None)
         loss = self.config["loss"]
-        parts = wasr_loss(out, batch["labels"], loss["separation_weight"], loss["gamma"], loss["normalization"])
+        parts = wasr_loss(out, batch["labels"], self.model.config, loss["separation_weight"], loss["gamma"],
+                          loss["normalization"])
         if loss["l2"]:
             parts["loss"] = parts["loss"] + l2_penalty(conv_weights(self.model), loss["l2"])
         return out, parts
@@ -105,7 +103,7 @@ class WaSRTraining(L.LightningModule):
         return parts["loss"]
 
     def on_validation_epoch_start(self):
-        self._confusion = torch.zeros(3, 3, dtype=torch.long, device=self.device)
+        self._confusion = torch.zeros(len(self.classes), len(self.classes), dtype=torch.long, device=self.device)
 
     def validation_step(self, batch, batch_idx):
         out, parts = self._loss(batch)
@@ -113,17 +111,17 @@ class WaSRTraining(L.LightningModule):
         logits = torch.nn.functional.interpolate(out["logits"].float(), size=batch["labels"].shape[-2:],
                                                  mode="bilinear", align_corners=False)
         predicted = logits.argmax(1)
-        labels = batch["labels"]
-        valid = labels < 3
-        pairs = labels[valid] * 3 + predicted[valid]
-        self._confusion += torch.bincount(pairs, minlength=9).reshape(3, 3)
+        labels, k = batch["labels"], len(self.classes)
+        valid = labels < k
+        pairs = labels[valid] * k + predicted[valid]
+        self._confusion += torch.bincount(pairs, minlength=k * k).reshape(k, k)
 
     def on_validation_epoch_end(self):
         confusion = self.trainer.strategy.reduce(self._confusion.float(), reduce_op="sum")
         true_positive = confusion.diag()
         union = confusion.sum(0) + confusion.sum(1) - true_positive
         iou = true_positive / union.clamp(min=1)
-        for name, value in zip(CLASSES, iou):
+        for name, value in zip(self.classes, iou):
             self.log(f"val/iou_{name}", value, sync_dist=False)
         self.log("val/miou", iou.mean(), prog_bar=True)
 

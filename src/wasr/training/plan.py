@@ -71,10 +71,13 @@ class Plan:
         return out
 
 
+def group_rates(lr: float, decoder_mult: float, bias_mult: float) -> dict[str, float]:
+    """The base rate of each optimizer group, by name."""
+    return {"backbone": lr, "decoder_weights": lr * decoder_mult, "decoder_biases": lr * bias_mult}
+
+
 def plan(config: dict, training_images: int, world_size: int) -> Plan:
     """The budget ``config`` trains on ``training_images`` items with ``world_size`` processes."""
-    from .module import group_rates
-
     d, t, o = config["data"], config["trainer"], config["optim"]
     samples = d["samples_per_epoch"] or training_images
     per_process = -(-samples // world_size)

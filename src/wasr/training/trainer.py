@@ -17,7 +17,7 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from ..data.datasets import DatasetError
 from ..errors import InputError
-from ..models import build_model, get_config, save_weights
+from ..models import Preprocess, build_model, get_config, save_weights
 from .augment import Augment
 from .data import TrainingSet, WaSRData, checked, open_dataset
 from .module import WaSRTraining, model_name
@@ -51,15 +51,16 @@ class TrainResult:
     steps: int = 0  # optimizer steps taken, over all runs of a resumed training
 
 
-def _datasets(config: dict, imu: bool):
+def _datasets(config: dict, card):
     d = config["data"]
-    train = checked(open_dataset(d["train"], imu), d["skip_bad"], "training")
+    train = checked(open_dataset(d["train"], card.imu, card.class_names), d["skip_bad"], "training")
     val = None
     if d["val"] and (d["val"].get("root") or d["val"].get("image_dir")):
-        val = checked(open_dataset(d["val"], imu), d["skip_bad"], "validation")
+        val = checked(open_dataset(d["val"], card.imu, card.class_names), d["skip_bad"], "validation")
     augment = Augment.from_config(config["augment"])
-    return (TrainingSet(train, d["size"], augment, config["seed"], imu),
-            TrainingSet(val, d["size"], None, config["seed"], imu) if val is not None else None)
+    preprocess = Preprocess(card, d["size"])  # data.size null: the card's working size
+    return (TrainingSet(train, preprocess, augment, config["seed"]),
+            TrainingSet(val, preprocess, None, config["seed"]) if val is not None else None)
 
 
 def _trainer(config: dict, **extra) -> L.Trainer:
@@ -81,9 +82,9 @@ def _trainer(config: dict, **extra) -> L.Trainer:
 
 def training_plan(config: dict) -> Plan:
     """What ``config`` would train on this machine (the training set is listed, not checked)."""
-    imu = get_config(model_name(config)).imu
+    card = get_config(model_name(config))
     trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    images = len(open_dataset(config["data"]["train"], imu))
+    images = len(open_dataset(config["data"]["train"], card.imu, card.class_names))
     if not images:
         raise DatasetError(f"data.train: the training set at {config['data']['train']} holds no images")
     return plan(config, images, trainer.world_size)
@@ -99,8 +100,7 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     if not resume and last.is_file():
         raise FileExistsError(f"{output}: holds an earlier run; give --resume to continue it, or another output")
     L.seed_everything(config["seed"], workers=True, verbose=False)
-    imu = get_config(model_name(config)).imu
-    train_set, val_set = _datasets(config, imu)
+    train_set, val_set = _datasets(config, get_config(model_name(config)))
     t = config["trainer"]
     module = WaSRTraining(config)
     data = WaSRData(config, train_set, val_set, module.progress)
@@ -111,7 +111,7 @@ def train(config: dict, resume: bool = False) -> TrainResult:
         callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="step", save_top_k=0, save_last=True,
                                          every_n_train_steps=t["checkpoint_every_steps"]))
     if val_set is not None:
-        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="best", monitor="val/iou_obstacle",
+        callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="best", monitor=module.best_by,
                                          mode="max", save_top_k=1, auto_insert_metric_name=False))
     loggers = [L.pytorch.loggers.CSVLogger(output, name="logs", version="")]
     try:

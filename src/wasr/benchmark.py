@@ -24,7 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .detector import Detector
+from .data.synthetic import generate_scenes
+from .inference.detector import Detector
+from .models import Preprocess, build_model, save_weights
+from .training.losses import focal_loss
 
 
 @dataclass
@@ -73,17 +76,12 @@ def matmul_rate(dtype: torch.dtype, n: int = 2048, repeats: int = 5) -> float:
 def fit_to_scenes(net: torch.nn.Module, steps: int, size: tuple[int, int] = (256, 192), batch: int = 2,
                   seed: int = 1000) -> torch.nn.Module:
     """``steps`` Adam steps of the focal loss on generated scenes of ``size`` (seeds from ``seed``); eval mode after."""
-    from ..data.synthetic import generate_scenes
-    from ..training.losses import focal_loss
-
-    mean = torch.tensor(net.config.mean).view(1, 3, 1, 1)
-    std = torch.tensor(net.config.std).view(1, 3, 1, 1)
+    preprocess = Preprocess(net.config, size)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     net.train()
     for step in range(steps):
         frames = list(generate_scenes(seed, batch, size, start=step * batch))
-        image = (torch.stack([torch.from_numpy(f.image).permute(2, 0, 1) for f in frames]).float() / 255 - mean) / std
-        imu = torch.stack([torch.from_numpy(f.horizon) for f in frames]) if net.config.imu else None
+        image, imu = preprocess([f.image for f in frames], [f.horizon for f in frames])
         loss = focal_loss(net(image, imu)["logits"], torch.stack([torch.from_numpy(f.labels) for f in frames]))
         optimizer.zero_grad()
         loss.backward()
@@ -91,13 +89,13 @@ def fit_to_scenes(net: torch.nn.Module, steps: int, size: tuple[int, int] = (256
     return net.eval()
 
 
-def run_benchmark(model: str, size=(512, 384), backends=("torch", "torch-bf16", "onnxruntime"), repeats: int = 5,
-                  weights=None, fit_steps: int = 0, frames: int = 2) -> tuple[int, dict, list[BackendResult]]:
-    """(MACs per frame, {"fp32": GFLOP/s, "bf16": GFLOP/s}, one result per backend); agreement on ``frames`` scenes."""
+def run_benchmark(model: str, size: tuple[int, int] | None = None, backends=("torch", "torch-bf16", "onnxruntime"),
+                  repeats: int = 5, weights=None, fit_steps: int = 0,
+                  frames: int = 2) -> tuple[int, dict, list[BackendResult]]:
+    """(MACs per frame, {"fp32": GFLOP/s, "bf16": GFLOP/s}, one result per backend) at ``size`` (None: the
+    card's working size); agreement on ``frames`` scenes."""
     import tempfile
     from pathlib import Path
-
-    from ..models import build_model, save_weights
 
     with tempfile.TemporaryDirectory() as folder:
         if weights is None:  # one set of (random) weights for every backend, so agreement means something
@@ -108,13 +106,10 @@ def run_benchmark(model: str, size=(512, 384), backends=("torch", "torch-bf16", 
 
 
 def _run(model, size, backends, repeats, weights, frames):
-    from ..data.synthetic import generate_scenes
-
     rates = {"fp32": matmul_rate(torch.float32), "bf16": matmul_rate(torch.bfloat16)}
     detector = Detector(model, weights, backend=backends[0], size=size)
-    macs = count_macs(detector.net, size)
-    inputs = [(detector.prepare(f.image), detector.prepare_imu(f.horizon) if detector.config.imu else None)
-              for f in generate_scenes(0, frames, size)]
+    macs = count_macs(detector.net, detector.size)
+    inputs = detector.probe_inputs(frames)
     logits = {b: np.stack([detector.logits(*i, backend=b).cpu().numpy() for i in inputs]) for b in backends}
     times = {b: [] for b in backends}
     for _ in range(repeats):  # round-robin, so that a busy machine slows every backend alike
