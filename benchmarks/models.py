@@ -6,7 +6,7 @@ One frame, float32 eager PyTorch, seeded random weights (no trained weights can 
 downloaded here; latency does not depend on them), with torch's default threads: every
 model is warmed up, then timed once per round, and the median over ``--repeats`` rounds
 is reported. MACs are the convolutions' multiply-accumulates
-(forward hooks, :func:`wasr.inference.benchmark.count_macs`). The latency ratio is against
+(forward hooks, :func:`wasr.benchmark.count_macs`). The latency ratio is against
 ``wasr_resnet101_imu`` (the paper's WaSR) measured in the same run. Prints a Markdown table.
 """
 
@@ -19,7 +19,7 @@ import time
 import torch
 
 from wasr import build_model, get_config, list_models
-from wasr.inference.benchmark import count_macs
+from wasr.benchmark import count_macs
 
 REFERENCE = "wasr_resnet101_imu"
 

@@ -23,24 +23,23 @@ import time
 def measure(name: str, precision: str, steps: int) -> dict:
     import torch
 
-    from wasr import build_model
+    from wasr import Preprocess, build_model
     from wasr.data.synthetic import generate_scenes
     from wasr.training.losses import wasr_loss
 
     torch.manual_seed(0)
     model = build_model(name).train()
     optimizer = torch.optim.RMSprop(model.parameters(), lr=1e-6, alpha=0.9, momentum=0.9, weight_decay=1e-6)
-    frames = list(generate_scenes(0, 2, (512, 384)))
-    image = torch.stack([torch.from_numpy(f.image).permute(2, 0, 1).float() / 255 for f in frames])
-    image = (image - torch.tensor(model.config.mean).view(1, 3, 1, 1)) / torch.tensor(model.config.std).view(1, 3, 1, 1)
+    preprocess = Preprocess(model.config)  # the card's working size
+    frames = list(generate_scenes(0, 2, preprocess.size))
+    image, imu = preprocess([f.image for f in frames], [f.horizon for f in frames])
     labels = torch.stack([torch.from_numpy(f.semantic).long() for f in frames])
-    imu = torch.stack([torch.from_numpy(f.horizon) for f in frames]) if model.config.imu else None
 
     def step():
         optimizer.zero_grad(set_to_none=True)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
             out = model(image, imu)
-        loss = wasr_loss(out, labels)["loss"]
+        loss = wasr_loss(out, labels, model.config)["loss"]
         loss.backward()
         optimizer.step()
         return float(loss)

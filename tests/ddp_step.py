@@ -13,6 +13,7 @@ import lightning as L
 import torch
 
 from wasr.training.config import load_config
+from wasr.models import Preprocess, get_config
 from wasr.training.data import TrainingSet, WaSRData
 from wasr.data.datasets import MaSTr1325
 from wasr.training.module import WaSRTraining
@@ -42,7 +43,7 @@ def main():
                                 "augment.recipe=none", "optim.lr=1.0e-4", "optim.schedule=step", "trainer.epochs=1"])
     L.seed_everything(0, verbose=False)
     module = WaSRTraining(config)
-    train = TrainingSet(MaSTr1325(root, imu=True), (64, 48), None, 0, imu=True)
+    train = TrainingSet(MaSTr1325(root, imu=True), Preprocess(get_config("wasr_resnet18_imu"), (64, 48)), None, 0)
     data = WaSRData(config, train, None, module.progress)
     trainer = L.Trainer(accelerator="cpu", devices=2, strategy="ddp", max_epochs=1,
                         use_distributed_sampler=False, logger=False, enable_checkpointing=False,

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from test_frames import gradient, write_video
-from wasr.geometry import Calibration, fixed_angles, horizon_mask, write_horizon_masks
+from wasr.data.horizon_masks import fixed_angles, write_horizon_masks
+from wasr.geometry import Calibration, horizon_mask
 from wasr.data.frames import FrameSource
 from wasr.imageio import read_image, read_mask, write_image
 

@@ -68,7 +68,7 @@ def fitted_weights(tmp_path_factory):
     """R18-IMU weights fitted briefly to generated scenes: trained-like logits, not near-ties everywhere."""
     import torch
 
-    from wasr.inference.benchmark import fit_to_scenes
+    from wasr.benchmark import fit_to_scenes
 
     torch.manual_seed(0)
     net = fit_to_scenes(wasr.build_model("wasr_resnet18_imu"), steps=20, size=(128, 96))
@@ -263,7 +263,7 @@ def test_cli_export(tmp_path):
 
 
 def test_macs_scale_with_the_frame_area():
-    from wasr.inference.benchmark import count_macs
+    from wasr.benchmark import count_macs
 
     net = wasr.build_model("wasr_resnet18_imu").eval()
     small, large = count_macs(net, (128, 96)), count_macs(net, (256, 192))

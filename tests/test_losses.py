@@ -6,14 +6,18 @@ import numpy as np
 import pytest
 import torch
 
+from wasr.models import get_config
 from wasr.training.losses import focal_loss, l2_penalty, one_hot, separation_loss, wasr_loss
+
+CARD = get_config("wasr_resnet18")
+IDS = (CARD.ids_counted_as("water"), CARD.ids_counted_as("obstacle"))  # (1,), (0,)
 
 UNIFORM = -math.log(1 / 3 + 1e-9) * (2 / 3) ** 2  # focal loss of a pixel at p = 1/3
 
 
 def test_one_hot_zeroes_every_ignore_value():
     labels = torch.tensor([[[0, 1, 2, 4, 255]]])
-    hot = one_hot(labels)
+    hot = one_hot(labels, 3)
     assert hot.shape == (1, 3, 1, 5)
     assert hot[0, :, 0].T.tolist() == [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0], [0, 0, 0]]
 
@@ -65,7 +69,7 @@ def test_separation_loss_by_hand():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(2, 3, 4, 4))
     labels = rng.choice([0, 1, 1, 2], size=(2, 4, 4))
-    got = separation_loss(torch.tensor(x), torch.tensor(labels))
+    got = separation_loss(torch.tensor(x), torch.tensor(labels), *IDS)
     assert got.item() == pytest.approx(separation_by_hand(x, labels), rel=1e-9)
 
 
@@ -74,7 +78,7 @@ def test_separation_masks_are_area_averages_at_feature_size():
     x = rng.normal(size=(1, 2, 4, 4))
     labels = np.repeat(np.repeat(np.array([[0, 0, 1, 1], [0, 0, 1, 1], [0, 1, 1, 2], [0, 0, 1, 2]])[None], 2, 1), 2, 2)  # 8x8, blocks of 2x2
     labels[0, 0, 0] = 255  # an ignored pixel makes that cell's masks a quarter lighter
-    assert separation_loss(torch.tensor(x), torch.tensor(labels)).item() == pytest.approx(
+    assert separation_loss(torch.tensor(x), torch.tensor(labels), *IDS).item() == pytest.approx(
         separation_by_hand_soft(x, labels), rel=1e-9)
 
 
@@ -96,7 +100,7 @@ def separation_by_hand_soft(x, labels):
                          ids=["no-obstacle", "no-water", "sky-only"])
 def test_separation_is_zero_without_both_water_and_obstacles(labels):
     features = torch.randn(1, 5, 4, 4, requires_grad=True)
-    loss = separation_loss(features, torch.tensor(labels, dtype=torch.long))
+    loss = separation_loss(features, torch.tensor(labels, dtype=torch.long), *IDS)
     assert loss.item() == 0.0
     loss.backward()  # still part of the graph
     assert features.grad.abs().max() == 0
@@ -107,7 +111,7 @@ def test_gradients_match_finite_differences():
     labels = torch.tensor(np.random.default_rng(2).choice([0, 1, 2, 4], size=(1, 8, 12)))
     assert torch.autograd.gradcheck(lambda z: focal_loss(z, labels, normalization="labelled_pixels"), (logits,))
     features = torch.randn(1, 2, 4, 6, dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(lambda f: separation_loss(f, labels), (features,))
+    assert torch.autograd.gradcheck(lambda f: separation_loss(f, labels, *IDS), (features,))
 
 
 def test_total_loss_is_float32_under_mixed_precision_and_weights_the_separation():
@@ -115,13 +119,28 @@ def test_total_loss_is_float32_under_mixed_precision_and_weights_the_separation(
     aux = torch.randn(2, 4, 3, 4).bfloat16()
     labels = torch.tensor(np.random.default_rng(3).choice([0, 1, 2], size=(2, 24, 32)))
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        parts = wasr_loss({"logits": logits, "aux": aux}, labels, separation_weight=0.5)
+        parts = wasr_loss({"logits": logits, "aux": aux}, labels, CARD, separation_weight=0.5)
     assert parts["loss"].dtype == torch.float32 and torch.isfinite(parts["loss"])
     assert parts["loss"].item() == pytest.approx(parts["focal"].item() + 0.5 * parts["separation"].item(), rel=1e-6)
-    nows = wasr_loss({"logits": logits, "aux": aux}, labels, separation_weight=0.0)
+    nows = wasr_loss({"logits": logits, "aux": aux}, labels, CARD, separation_weight=0.0)
     assert nows["separation"].item() == 0.0 and nows["loss"].item() == pytest.approx(parts["focal"].item(), rel=1e-3)
 
 
 def test_l2_penalty_is_half_the_weighted_square_norm():
     weights = [torch.tensor([1.0, 2.0]), torch.tensor([[3.0]])]
     assert l2_penalty(weights, 0.1).item() == pytest.approx(0.1 * 14 / 2)
+
+
+def test_losses_of_more_classes_count_the_cards_obstacle_classes_as_obstacle():
+    """Five classes (boat 3 and buoy 4 count as obstacle): the separation loss equals the three-class
+    one with them labelled obstacle; the focal loss is over five channels."""
+    rng = np.random.default_rng(4)
+    x = torch.tensor(rng.normal(size=(2, 3, 4, 4)))
+    labels = torch.tensor(rng.choice([0, 1, 1, 2, 3, 4, 255], size=(2, 8, 8)))
+    three = torch.where((labels == 3) | (labels == 4), 0, labels)
+    assert separation_loss(x, labels, (1,), (0, 3, 4)).item() == pytest.approx(
+        separation_loss(x, three, *IDS).item(), rel=1e-12)
+    assert one_hot(labels, 5).sum(1).max() == 1 and one_hot(labels, 5)[:, 3:].sum() == ((labels == 3) | (labels == 4)).sum()
+    logits = torch.zeros(2, 5, 2, 2)
+    uniform = -math.log(1 / 5 + 1e-9) * (4 / 5) ** 2
+    assert focal_loss(logits, labels, normalization="labelled_pixels").item() == pytest.approx(uniform, rel=1e-6)

@@ -10,6 +10,7 @@ from wasr.data.synthetic.writers import write_mastr
 from wasr.imageio import write_image
 from wasr.training.augment import Augment, Sample, elastic_water, hflip, rotate, shift_scale_rotate
 from wasr.training.config import load_config, parse_override
+from wasr.models import Preprocess, get_config
 from wasr.training.data import ResumableSampler, TrainingSet, checked
 from wasr.training.module import model_name, parameter_groups
 
@@ -79,7 +80,7 @@ def test_augmentation_is_a_function_of_its_generator(sample):
 
 def test_training_set_gives_normalised_tensors_at_the_working_size(tmp_path):
     root = write_mastr(generate_scenes(1, 3, (160, 120)), tmp_path / "m")
-    data = TrainingSet(MaSTr1325(root, imu=True), (128, 96), None, 0, imu=True)
+    data = TrainingSet(MaSTr1325(root, imu=True), Preprocess(get_config("wasr_resnet18_imu"), (128, 96)), None, 0)
     item = data[(0, 0, 1)]
     assert item["image"].shape == (3, 96, 128) and item["image"].dtype == torch.float32
     assert item["labels"].shape == (96, 128) and item["labels"].dtype == torch.int64

@@ -26,6 +26,7 @@ from wasr.errors import InputError
 from wasr.training import augment as aug
 from wasr.training.augment import Augment, Sample, elastic_water, shift_scale_rotate
 from wasr.training.config import load_config, recipe_names
+from wasr.models import Preprocess, get_config
 from wasr.training.data import ResumableSampler, TrainingSet, open_dataset
 from wasr.training.losses import conv_weights
 from wasr.training.module import WaSRTraining
@@ -33,6 +34,7 @@ from wasr.training.plan import plan, poly
 from wasr.training.trainer import train
 
 ROOT = Path(__file__).resolve().parents[1]
+IMU_INPUT = Preprocess(get_config("wasr_resnet18_imu"), (64, 48))  # what the tiny recipes train on
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +79,8 @@ def test_an_epoch_of_more_samples_than_images_draws_each_image_evenly_and_afresh
 
 
 def test_repeated_draws_of_an_image_are_augmented_differently(mastr):
-    data = TrainingSet(MaSTr1325(mastr, "train"), (64, 48), Augment.from_config({"recipe": "paper"}), 0, imu=False)
+    data = TrainingSet(MaSTr1325(mastr, "train"), Preprocess(get_config("wasr_resnet18"), (64, 48)),
+                       Augment.from_config({"recipe": "paper"}), 0)
     draws = [data[(0, r, 1)]["image"] for r in range(6)]
     assert sum(not torch.equal(draws[0], d) for d in draws[1:]) >= 3
     assert torch.equal(data[(0, 2, 1)]["image"], draws[2])  # and each is a function of its key
@@ -228,8 +231,8 @@ def test_the_l2_term_covers_the_convolution_weights_only(mastr, monkeypatch):
 
     monkeypatch.setattr(lightning_module, "l2_penalty", spy)
     module = WaSRTraining(load_config("wasr_paper", tiny(mastr)))
-    batch = next(iter(torch.utils.data.DataLoader(TrainingSet(MaSTr1325(mastr, "train", imu=True), (64, 48), None, 0,
-                                                                          imu=True), batch_size=2)))
+    batch = next(iter(torch.utils.data.DataLoader(TrainingSet(MaSTr1325(mastr, "train", imu=True),
+                                                                          IMU_INPUT, None, 0), batch_size=2)))
     module._loss(batch)
     kernels = {id(m.weight) for m in module.model.modules() if isinstance(m, torch.nn.Conv2d)}
     assert {id(p) for p in covered} == kernels == {id(p) for p in conv_weights(module.model)}
@@ -458,7 +461,7 @@ def test_the_published_recipe_steps_as_the_published_litmodel(tmp_path):
                                               "trainer.epochs=2", f"output={tmp_path / 'run'}"))
     result = train(config)
     assert result.steps == 2
-    train_set = TrainingSet(MaSTr1325(root, None, imu=True), (64, 48), None, config["seed"], imu=True)
+    train_set = TrainingSet(MaSTr1325(root, None, imu=True), IMU_INPUT, None, config["seed"])
     epochs = []
     for epoch in range(2):  # the batches WaSRData gave: its sampler's order, one batch of 3
         sampler = ResumableSampler(len(train_set), config["seed"])

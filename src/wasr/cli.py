@@ -148,8 +148,8 @@ def horizon(
     from rich.progress import Progress
 
     from .data.frames import FrameSource, read_frame_times
-    from .geometry import (ImuLog, Offsets, fixed_angles, load_calibration, logged_angles,
-                           mods_offsets, read_mods_angles, tabled_angles, write_horizon_masks)
+    from .data.horizon_masks import fixed_angles, logged_angles, tabled_angles, write_horizon_masks
+    from .geometry import ImuLog, Offsets, load_calibration, mods_offsets, read_mods_angles
 
     given = [imu_log is not None, mods_json is not None, roll is not None or pitch is not None]
     if sum(given) != 1:

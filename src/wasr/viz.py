@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .palettes import PALETTES
+
 if TYPE_CHECKING:
     from .geometry.horizon import HorizonLine
 
@@ -28,14 +30,12 @@ def horizon_overlay(image: np.ndarray, line: HorizonLine, mask: np.ndarray | Non
     return out
 
 
-#: Class colours (RGB) of LaRS and the PyTorch WaSR: obstacle, water, sky; ignore drawn white.
-PALETTE = np.array([[247, 195, 37], [41, 167, 224], [90, 75, 164]], np.uint8)
-
-
-def colorize(labels: np.ndarray, ignore=(255, 255, 255)) -> np.ndarray:
-    """Class ids (0 obstacle, 1 water, 2 sky, anything else ignore) as an RGB picture."""
+def colorize(labels: np.ndarray, colours=PALETTES["lars"], ignore=(255, 255, 255)) -> np.ndarray:
+    """Class ids as an RGB picture: id i in ``colours[i]`` (a model card's ``colours(palette)``;
+    default obstacle, water, sky in the LaRS colours), any other value in ``ignore``."""
+    colours = np.asarray(colours, np.uint8)
     lut = np.tile(np.asarray(ignore, np.uint8), (256, 1))
-    lut[:3] = PALETTE
+    lut[:len(colours)] = colours
     return lut[labels]
 
 
@@ -96,16 +96,10 @@ def scored_overlay(image: np.ndarray, labels: np.ndarray, scene, tp, fp, fn) -> 
     orange, misses red."""
     import cv2
 
-    out = (image * 0.6 + colour_labels(labels, "lars") * 0.4).astype(np.uint8)
+    out = (image * 0.6 + colorize(labels) * 0.4).astype(np.uint8)
     _draw_edge(out, scene)
     for kind, boxes in (("tp", tp), ("fn", fn), ("fp", fp)):
         for x1, y1, x2, y2 in boxes:
             cv2.rectangle(out, (int(x1), int(y1)), (int(x2) - 1, int(y2) - 1), SCORED_COLOURS[kind], 2)
     return out
 
-
-def colour_labels(labels: np.ndarray, palette: str) -> np.ndarray:
-    """Class ids as an RGB mask in one of the evaluation palettes (lars, mods, modd2)."""
-    from .evaluation.predictions import PALETTES
-
-    return np.array(PALETTES[palette], np.uint8)[np.minimum(labels, 2)]

@@ -188,6 +188,7 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
     from ..data.synthetic import generate_scenes, generate_sequence
     from ..data.synthetic.writers import write_mastr, write_mods
     from ..inference.detector import Detector
+    from ..models import get_config
     from ..training.config import load_config
     from ..training.trainer import train
     from .report import write_demo_report
@@ -227,7 +228,7 @@ def _run_demo(out: Path, settings: DemoSettings, workers: int, say, outputs: Out
         result = train(load_config(recipe))
         seconds = time.perf_counter() - t0
         curves = read_curves(folder / "logs" / "metrics.csv")
-        name = MODEL if VARIANTS[variant]["imu"] else MODEL.removesuffix("_imu")
+        name = MODEL if VARIANTS[variant]["imu"] else get_config(MODEL).pair
         detector = Detector(name, weights=result.final_weights, backend="auto", size=settings.train_size)
         say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
         scored = _predict_and_score(detector, mods, out, variant, workers)

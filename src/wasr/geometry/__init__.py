@@ -1,15 +1,12 @@
 """Camera geometry: the horizon line and IMU mask, the MODS danger zone, calibration, IMU logs."""
 
-from .batch import (HorizonRun, fixed_angles, logged_angles, tabled_angles,
-                    write_horizon_masks)
 from .calibration import Calibration, CalibrationError, load_calibration
 from .danger_zone import danger_zone_arc, danger_zone_mask
 from .horizon import (HorizonLine, camera_rotation, far_point_horizon, horizon_line, horizon_mask, line_mask,
                       project_points, scale_intrinsics)
 from .imu import ImuError, ImuLog, Offsets, mods_offsets, read_mods_angles
 
-__all__ = ["Calibration", "CalibrationError", "HorizonLine", "HorizonRun", "ImuError", "ImuLog",
-           "Offsets", "camera_rotation", "danger_zone_arc", "danger_zone_mask", "far_point_horizon", "fixed_angles",
-           "horizon_line", "horizon_mask", "line_mask", "load_calibration", "logged_angles",
-           "mods_offsets", "project_points", "read_mods_angles", "scale_intrinsics",
-           "tabled_angles", "write_horizon_masks"]
+__all__ = ["Calibration", "CalibrationError", "HorizonLine", "ImuError", "ImuLog",
+           "Offsets", "camera_rotation", "danger_zone_arc", "danger_zone_mask", "far_point_horizon",
+           "horizon_line", "horizon_mask", "line_mask", "load_calibration",
+           "mods_offsets", "project_points", "read_mods_angles", "scale_intrinsics"]

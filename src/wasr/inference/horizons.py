@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..data.frames import Frame
+from ..data.horizon_masks import AngleSource, fixed_angles, logged_angles
 from ..errors import InputError
 from ..files import sha256
-from ..geometry.batch import AngleSource, fixed_angles, logged_angles
 from ..geometry.calibration import Calibration, load_calibration
 from ..geometry.imu import ImuLog, Offsets
 from ..imageio import read_mask
@@ -74,15 +74,14 @@ class HorizonSource:
 
 
 def require_horizons(config, horizons: HorizonSource | None, video: bool = False) -> dict:
-    """Refuse, before the first frame, a run of an IMU model (its ``ModelConfig``) without horizons;
+    """Refuse, before the first frame, a run of an IMU model (its ``ModelCard``) without horizons;
     returns the source's key."""
     if horizons is None:
         if config.imu:
-            plain = config.name.removesuffix("_imu")
             where = "" if video else "--imu-dir (masks named as the frames), "
             raise InputError(f"{config.name} needs a horizon for every frame: give {where}--imu-log "
                              f"with --calib, or --roll/--pitch with --calib; or use the model without IMU input "
-                             f"({plain!r})")
+                             f"({config.pair!r})")
         return {}
     if video and horizons.imu_dir is not None:
         raise InputError("--imu-dir is for folders of frames; for a video give --imu-log or --roll/--pitch "

@@ -26,7 +26,7 @@ from ..errors import InputError
 from ..files import inside, write_bytes_atomic
 from ..imageio import ImageError, read_image, read_mask, write_image
 from ..outputs import OutputFolder
-from ..viz import colour_labels, detection_overlay
+from ..viz import colorize, detection_overlay
 from .detector import Detector
 from .horizons import HorizonSource, require_horizons
 
@@ -62,8 +62,10 @@ def run_settings(detector: Detector, source, **outputs) -> dict:
             **outputs}
 
 
-def _mask(labels, palette):
-    return labels if palette == "labels" else colour_labels(labels, palette)
+def _mask(card, labels, palette):
+    """A prediction file: the card's class ids (``labels``), or the classes in a benchmark palette
+    as the card counts them (obstacle, water, sky)."""
+    return labels if palette == "labels" else colorize(labels, card.colours(palette))
 
 
 def _detections_record(name: str, detection) -> str:
@@ -123,7 +125,7 @@ def _predict_files(detector, root, files, out, palette, overlay, horizons, frame
                 except (InputError, FileNotFoundError) as e:
                     run.failed.append(str(e))
                 else:
-                    write_image(out / f"{name}.png", _mask(detection.labels, palette))
+                    write_image(out / f"{name}.png", _mask(detector.config, detection.labels, palette))
                     if overlay:
                         write_image(out / "overlays" / f"{name}.jpg",
                                     detection_overlay(image, detection.labels, detection.scene))
@@ -164,7 +166,7 @@ def predict_mods(detector: Detector, dataset, out, overwrite: bool = False, prog
                 except (InputError, FileNotFoundError) as e:
                     run.failed.append(str(e))
                 else:
-                    write_image(target, _mask(detection.labels, "mods"))
+                    write_image(target, _mask(detector.config, detection.labels, "mods"))
                     run.written += 1
             if progress:
                 progress(count, len(frames))
@@ -199,7 +201,8 @@ def predict_video(detector: Detector, video, out, palette: str = "lars", masks: 
                                              (w, h))
                 writer.write(cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
                 if masks:
-                    write_image(out / video.stem / f"{frame.name}.png", _mask(detection.labels, palette))
+                    write_image(out / video.stem / f"{frame.name}.png",
+                                _mask(detector.config, detection.labels, palette))
                 run.written += 1
                 if progress:
                     progress(count, len(source))

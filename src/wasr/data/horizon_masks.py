@@ -1,4 +1,9 @@
-"""Horizon masks for a whole folder of frames or a video (``wasr horizon``)."""
+"""Horizon masks for a whole folder of frames or a video (``wasr horizon``), and where each
+frame's roll and pitch come from.
+
+It applies :mod:`wasr.geometry` to the frames of :mod:`.frames` and writes MaSTr1325's
+``imus`` layout, so it sits in ``data`` (downstream of geometry, upstream of inference).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +12,13 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..data.frames import Frame, FrameSource
+from ..geometry.calibration import Calibration
+from ..geometry.horizon import horizon_line, line_mask
+from ..geometry.imu import ImuError, ImuLog, Offsets
 from ..imageio import write_image
 from ..outputs import OutputFolder
 from ..viz import horizon_overlay
-from .calibration import Calibration
-from .horizon import horizon_line, line_mask
-from .imu import ImuError, ImuLog, Offsets
+from .frames import Frame, FrameSource
 
 AngleSource = Callable[[Frame], tuple[float, float]]
 
