@@ -69,11 +69,11 @@ def models(pattern: str = typer.Argument("*", help="a model's name (its whole ca
         typer.echo(get_config(pattern).describe())
         typer.echo(f"  parameters    {parameters(pattern):,}")
         return
-    typer.echo(f"{'name':<24}{'family':<15}{'encoder':<11}{'imu':<5}{'classes':>7}{'size':>9}{'stride':>7}"
+    typer.echo(f"{'name':<24}{'encoder':<11}{'imu':<5}{'family':<15}{'classes':>7}{'size':>9}{'stride':>7}"
                f"{'parameters':>12}  weights")
     for name in list_models(pattern):
         card = get_config(name)
-        typer.echo(f"{name:<24}{card.family:<15}{card.encoder:<11}{'yes' if card.imu else 'no':<5}"
+        typer.echo(f"{name:<24}{card.encoder:<11}{'yes' if card.imu else 'no':<5}{card.family:<15}"
                    f"{len(card.classes):>7}{card.size[0]:>5}x{card.size[1]:<3}{card.output_stride:>7}"
                    f"{parameters(name):>12,}  {card.weights.file_name if card.weights else '-'}")
 
