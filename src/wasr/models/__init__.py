@@ -7,6 +7,9 @@ from .registry import (build_model, fitting_models, get_config, list_models, loa
                        weights_file)
 from .wasr import WaSR
 from . import bisenet, deeplab, pspnet, segnet  # noqa: E402,F401  (registers the baselines)
+from .registry import load_plugins
+
+load_plugins()  # models other packages register (entry points of group "wasr.models")
 
 __all__ = ["CheckpointError", "LabelClass", "ModelCard", "Preprocess", "PublishedWeights", "Reported", "WaSR",
            "build_model", "fitting_models", "get_config", "list_models", "load_weights", "model_of",

@@ -21,7 +21,7 @@ IMU_BRANCH_RATES = (6, 12, 18)
 class WaSRDecoder(nn.Module):
     """Decoder without IMU: ARM(out) + ARM_last(skip2), fused with skip1, ASPP classifier."""
 
-    def __init__(self, channels: dict[str, int], num_classes: int = 3):
+    def __init__(self, channels: dict[str, int], num_classes: int):
         super().__init__()
         out, skip1, skip2 = channels["out"], channels["skip1"], channels["skip2"]
         width = out // 2
@@ -44,7 +44,7 @@ def _resize_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 class WaSRIMUDecoder(nn.Module):
     """Decoder that appends the horizon mask as the last channel at strides 8 and 4."""
 
-    def __init__(self, channels: dict[str, int], num_classes: int = 3):
+    def __init__(self, channels: dict[str, int], num_classes: int):
         super().__init__()
         out, skip1, skip2 = channels["out"], channels["skip1"], channels["skip2"]
         width = out // 2

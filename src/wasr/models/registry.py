@@ -29,6 +29,19 @@ def register_model(card: ModelCard, builder: Builder) -> None:
     _REGISTRY[card.name] = (card, builder)
 
 
+def load_plugins() -> None:
+    """Import the modules other packages name under the entry-point group ``wasr.models``: each
+    registers its models (:func:`register_model`) on import, so every ``wasr`` command knows them."""
+    from importlib.metadata import entry_points
+
+    for point in entry_points(group="wasr.models"):
+        try:
+            point.load()
+        except Exception as e:
+            raise InputError(f"the model plugin {point.name!r} ({point.value}, entry point group wasr.models) "
+                             f"failed to load: {type(e).__name__}: {e}") from e
+
+
 def list_models(pattern: str = "*") -> list[str]:
     """Names of the registered models matching a shell-style ``pattern``, in order."""
     return [name for name in _REGISTRY if fnmatch.fnmatchcase(name, pattern)]

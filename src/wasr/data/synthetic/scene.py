@@ -171,7 +171,11 @@ def generate_sequence(seed: int, frames: int, size: tuple[int, int] = (512, 384)
 
 def generate_scenes(seed: int, frames: int, size: tuple[int, int] = (512, 384), facing: str | None = None,
                     obstacles: bool | None = None, start: int = 0) -> Iterator[SyntheticFrame]:
-    """Independent frames, each of its own world (MaSTr1325-style); frame i depends on (seed, i) only."""
+    """Independent frames, each of its own world (MaSTr1325-style); frame i depends on (seed, i) only.
+
+    ``size`` (width, height) defaults to the generator's own 512x384, the size of MODS-like test
+    frames; it is no model's working size (those are on the model cards, downstream of data).
+    """
     for i in range(start, start + frames):
         world = make_world(np.random.default_rng([seed, 2, i]), size, facing, obstacles)
         yield render_frame(world, 0.0, np.random.default_rng([seed, 3, i]), f"{i + 1:04d}", i)
