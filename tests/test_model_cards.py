@@ -322,3 +322,40 @@ def test_a_package_registers_its_models_for_every_command(tmp_path):
     (tmp_path / "boats_plugin.py").write_text("raise RuntimeError('broken')\n")
     broken = subprocess.run([sys.executable, "-m", "wasr", "models"], capture_output=True, text=True, env=env)
     assert broken.returncode != 0 and "the model plugin 'boats' (boats_plugin" in broken.stderr
+
+
+def test_wasr_predict_runs_published_weights(tmp_path, server):
+    """`wasr predict --weights published` with a plugin's card whose weights a local server publishes."""
+    torch.manual_seed(0)
+    torch.save(Tiny(get_config("wasr_resnet18")).state_dict(), server.folder / "tiny.pth")
+    digest = hashlib.sha256((server.folder / "tiny.pth").read_bytes()).hexdigest()
+    (tmp_path / "tiny_plugin.py").write_text(
+        "from torch import nn\n"
+        "from wasr.models import ModelCard, PublishedWeights, register_model\n"
+        "class Tiny(nn.Module):\n"
+        "    def __init__(self, card, imagenet=False):\n"
+        "        super().__init__()\n"
+        "        self.config, self.backbone, self.head = card, nn.Conv2d(3, 4, 1), nn.Conv2d(4, 3, 1)\n"
+        "    def forward(self, image, imu_mask=None):\n"
+        "        return {'logits': self.head(self.backbone(image))}\n"
+        f"register_model(ModelCard('tiny_published', 'tiny', 'conv', aux=False, weights=PublishedWeights(\n"
+        f"    '{server.url}/tiny.pth', '{digest}', 'a test server', 'none')), Tiny)\n")
+    info = tmp_path / "tiny_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: tiny-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[wasr.models]\ntiny = tiny_plugin\n")
+    for frame in generate_scenes(1, 2, (64, 48)):
+        write_image(tmp_path / "frames" / f"{frame.name}.png", frame.image)
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}:{Path(wasr.__file__).parents[1]}",
+           "TORCH_HOME": str(tmp_path / "torch")}
+    result = subprocess.run([sys.executable, "-m", "wasr", "predict", str(tmp_path / "frames"), "--out",
+                             str(tmp_path / "pred"), "--model", "tiny_published", "--weights", "published",
+                             "--backend", "torch"], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    assert "wrote 2 frames" in result.stdout and server.hits == ["/tiny.pth"]
+    assert (tmp_path / "torch" / "hub" / "checkpoints" / "tiny.pth").is_file()
+    assert json.loads((tmp_path / "pred" / ".wasr-outputs.json").read_text())["settings"]["weights"] == digest
+    no_model = subprocess.run([sys.executable, "-m", "wasr", "predict", str(tmp_path / "frames"), "--out",
+                               str(tmp_path / "other"), "--weights", "published"], capture_output=True, text=True,
+                              env=env)
+    assert no_model.returncode == 2 and "name the model (--model)" in no_model.stderr

@@ -449,7 +449,7 @@ def export(
 @app.command()
 def benchmark(
     model: str = typer.Option("wasr_resnet18_imu", help="registered model name"),
-    size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)"),
     backend: Optional[list[str]] = typer.Option(None, help="backends (default: all installed); the first is the "
                                                            "reference"),
     repeats: int = typer.Option(5, min=1, help="timed runs per backend (after one warm-up)"),
@@ -462,19 +462,21 @@ def benchmark(
 
     from .inference.backends import available_backends, missing
     from .benchmark import run_benchmark
+    from .models import get_config
 
     backends = tuple(backend) if backend else available_backends(torch.device("cpu"))
     try:
         problems = [reason for reason in map(missing, backends) if reason]
         if problems:
             raise MissingPackage("; ".join(problems))
-        macs, rates, results = run_benchmark(model, parse_size(size), backends, repeats,
+        working = parse_size(size) if size else get_config(model).size
+        macs, rates, results = run_benchmark(model, working, backends, repeats,
                                              str(weights) if weights else None, fit_steps)
     except (ValueError, ImportError) as e:
         _fail(e)
     if fit_steps and not weights:
         typer.echo(f"weights: seeded random, fitted to generated scenes for {fit_steps} steps")
-    typer.echo(f"{model} at {size}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
+    typer.echo(f"{model} at {working[0]}x{working[1]}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
                f"bf16 {rates['bf16']:.0f} GFLOP/s")
     typer.echo(f"{'backend':<14}{'median ms':>10}{'fps':>8}{'GFLOP/s':>9}{'of matmul':>11}{'argmax':>9}{'rel err':>10}"
                f"{'speed-up':>10}")
