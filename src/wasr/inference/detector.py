@@ -27,7 +27,7 @@ from ..errors import InputError, MissingPackage
 from ..files import sha256
 from ..geometry import Calibration, horizon_mask
 from ..imageio import read_image
-from ..models import Preprocess, build_model, weights_file
+from ..models import Preprocess, build_model, get_config, weights_file
 from ..postprocess import Scene, postprocess
 from . import backends as runtimes
 
@@ -91,10 +91,10 @@ class Detector:
         if device == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         self.device = torch.device(device)
+        self.preprocess = Preprocess(get_config(model), size)  # a size that cannot work is refused first
+        self.size = self.preprocess.size
         self.net = build_model(model, weights=weights).eval().to(self.device)
         self.config = self.net.config
-        self.preprocess = Preprocess(self.config, size)
-        self.size = self.preprocess.size
         self.weights = Path(weights_file(model, weights)) if weights is not None else None
         self._weights_digest = None
         if backend != "auto":

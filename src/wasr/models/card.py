@@ -12,7 +12,7 @@ or sky), so a model with boats and buoys as classes of their own is scored as ob
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import PurePosixPath
 from urllib.parse import urlparse
 
@@ -98,7 +98,7 @@ class ModelCard:
     aux: bool = True
     origin: str = ""
     weights: PublishedWeights | None = None
-    reported: tuple[Reported, ...] = field(default=())
+    reported: tuple[Reported, ...] = ()
 
     def __post_init__(self):
         problems = []
