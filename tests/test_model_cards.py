@@ -105,6 +105,23 @@ def test_saved_weights_carry_the_card(tmp_path):
     assert card["pair"] == "wasr_resnet18" and card["output_stride"] == 4 and card["size_multiple"] == 8
 
 
+#: Where a size literal may stay: a default that is no model's (the generator's, the demo's test set).
+OWN_SIZES = {"data/synthetic/scene.py", "demo/pipeline.py"}
+
+
+def test_what_a_model_expects_is_typed_only_on_its_card():
+    package = Path(wasr.__file__).parent
+    for path in package.rglob("*.py"):
+        relative = path.relative_to(package).as_posix()
+        if relative == "models/card.py":
+            continue
+        text = path.read_text()
+        for literal in ("0.485", "0.229", "removesuffix(\"_imu\")", "removesuffix('_imu')", "NUM_CLASSES"):
+            assert literal not in text, f"{relative} re-types {literal}: read the model card"
+        if relative not in OWN_SIZES:
+            assert "(512, 384)" not in text, f"{relative} re-types the working size: read the model card"
+
+
 # ---- one preprocessing
 
 

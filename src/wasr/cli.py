@@ -38,7 +38,7 @@ PITCH_OFFSET = typer.Option(0.0, help="mounting pitch of the camera (deg), subtr
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'512x384' -> (512, 384), width first."""
+    """'640x480' -> (640, 480), width first."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
