@@ -79,14 +79,14 @@ OFFSETS = typer.Option(OffsetSource.NONE, help="with --mods-json: the sequence's
 
 def _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset, pitch_offset,
             offsets):
-    from .geometry import AngleOptions
+    from .data.horizon_masks import AngleOptions
 
     return AngleOptions(imu_log, mods_json, sequence, roll, pitch, imu_units.value, clock_offset, max_gap,
                         roll_offset, pitch_offset, offsets.value)
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """'512x384' -> (512, 384), width first."""
+    """'640x480' -> (640, 480), width first."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -102,19 +102,28 @@ def _fail(error: Exception) -> None:
 
 
 @app.command()
-def models(pattern: str = typer.Argument("*", help="shell-style filter, e.g. 'wasr_*_imu'")) -> None:
-    """List the registered models with their encoder, IMU input and parameter count."""
+def models(pattern: str = typer.Argument("*", help="a model's name (its whole card), or a shell-style filter, "
+                                                   "e.g. 'wasr_*_imu'")) -> None:
+    """List the registered models' cards (a table); a model's name prints its whole card."""
     import torch
 
     from .models import build_model, get_config, list_models
 
-    typer.echo(f"{'name':<24}{'encoder':<12}{'imu':<6}{'parameters':>14}  published")
-    for name in list_models(pattern):
-        config = get_config(name)
+    def parameters(name: str) -> int:
         with torch.device("meta"):
-            count = sum(p.numel() for p in build_model(name).parameters())
-        typer.echo(f"{name:<24}{config.encoder:<12}{'yes' if config.imu else 'no':<6}"
-                   f"{count:>14,}  {'yes' if config.published else 'no'}")
+            return sum(p.numel() for p in build_model(name).parameters())
+
+    if pattern in list_models():
+        typer.echo(get_config(pattern).describe())
+        typer.echo(f"  parameters    {parameters(pattern):,}")
+        return
+    typer.echo(f"{'name':<24}{'encoder':<11}{'imu':<5}{'family':<15}{'classes':>7}{'size':>9}{'stride':>7}"
+               f"{'parameters':>12}  weights")
+    for name in list_models(pattern):
+        card = get_config(name)
+        typer.echo(f"{name:<24}{card.encoder:<11}{'yes' if card.imu else 'no':<5}{card.family:<15}"
+                   f"{len(card.classes):>7}{card.size[0]:>5}x{card.size[1]:<3}{card.output_stride:>7}"
+                   f"{parameters(name):>12,}  {card.weights.file_name if card.weights else '-'}")
 
 
 @app.command()
@@ -188,7 +197,8 @@ def horizon(
     from rich.progress import Progress
 
     from .data.frames import FrameSource, read_frame_times
-    from .geometry import default_mask_folder, load_calibration, write_horizon_masks
+    from .data.horizon_masks import default_mask_folder, write_horizon_masks
+    from .geometry import load_calibration
 
     angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
                      pitch_offset, offsets)
@@ -457,7 +467,7 @@ def export(
 @app.command()
 def benchmark(
     model: str = typer.Option("wasr_resnet18_imu", help="registered model name"),
-    size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)"),
     backend: Optional[list[Runtime]] = typer.Option(None, help="backends (default: all installed); the first is "
                                                                "the reference"),
     repeats: int = typer.Option(5, min=1, help="timed runs per backend (after one warm-up)"),
@@ -469,20 +479,22 @@ def benchmark(
     import torch
 
     from .inference.backends import available_backends, missing
-    from .inference.benchmark import run_benchmark
+    from .benchmark import run_benchmark
+    from .models import get_config
 
     backends = tuple(b.value for b in backend) if backend else available_backends(torch.device("cpu"))
     try:
         problems = [reason for reason in map(missing, backends) if reason]
         if problems:
             raise MissingPackage("; ".join(problems))
-        macs, rates, results = run_benchmark(model, parse_size(size), backends, repeats,
+        working = parse_size(size) if size else get_config(model).size
+        macs, rates, results = run_benchmark(model, working, backends, repeats,
                                              str(weights) if weights else None, fit_steps)
     except (ValueError, ImportError) as e:
         _fail(e)
     if fit_steps and not weights:
         typer.echo(f"weights: seeded random, fitted to generated scenes for {fit_steps} steps")
-    typer.echo(f"{model} at {size}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
+    typer.echo(f"{model} at {working[0]}x{working[1]}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
                f"bf16 {rates['bf16']:.0f} GFLOP/s")
     typer.echo(f"{'backend':<14}{'median ms':>10}{'fps':>8}{'GFLOP/s':>9}{'of matmul':>11}{'argmax':>9}{'rel err':>10}"
                f"{'speed-up':>10}")

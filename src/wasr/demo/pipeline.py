@@ -306,7 +306,9 @@ def _train_and_score(out: Path, mastr: Path, mods: Path, settings: DemoSettings,
     started = time.perf_counter()
     result = train(load_config(recipe))
     seconds = time.perf_counter() - started
-    name = MODEL if VARIANTS[variant]["imu"] else MODEL.removesuffix("_imu")
+    from ..models import get_config
+
+    name = MODEL if VARIANTS[variant]["imu"] else get_config(MODEL).pair
     detector = _detector(name, result.final_weights, settings)
     say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
     return _score(detector, mods, out, variant, workers, curves=read_curves(folder / "logs" / "metrics.csv"),

@@ -1,4 +1,6 @@
-"""Reading prediction masks: colour PNGs in the known palettes (:mod:`wasr.palettes`), or label PNGs.
+"""Reading prediction masks: colour PNGs in the known palettes, or label PNGs.
+
+Palettes: :data:`wasr.palettes.PALETTES` (``lars``, ``mods``, ``modd2``).
 
 Every file is checked against the palette, given or detected: the MODS and MODD2 toolkits
 count any other colour (or label value) as obstacle, which turns a mask in the wrong

@@ -15,18 +15,17 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from ..data.datasets import DatasetError
 from ..errors import InputError
 from ..files import remove_stale_temporaries
-from ..models import build_model, get_config, save_weights
+from ..models import Preprocess, build_model, get_config, save_weights
 from .augment import Augment
 from .checkpointing import AtomicCheckpointIO, BestCheckpoint, StepCheckpoint, resume_point
 from .data import TrainingSet, WaSRData, checked, open_dataset
 from .history import MetricsHistory
-from .module import WaSRTraining, model_name
+from .module import WaSRTraining, best_metric, model_name
 from .plan import Plan, plan
 from .sync_bn import synchronise_batch_norm
 
 log = logging.getLogger(__name__)
 
-MONITOR = "val/iou_obstacle"  # what best.ckpt is best by
 
 
 @dataclass
@@ -39,15 +38,16 @@ class TrainResult:
     steps: int = 0  # optimizer steps taken, over all runs of a resumed training
 
 
-def _datasets(config: dict, imu: bool):
+def _datasets(config: dict, card):
     d = config["data"]
-    train = checked(open_dataset(d["train"], imu), d["skip_bad"], "training")
+    train = checked(open_dataset(d["train"], card.imu, card.class_names), d["skip_bad"], "training")
     val = None
     if d["val"] and (d["val"].get("root") or d["val"].get("image_dir")):
-        val = checked(open_dataset(d["val"], imu), d["skip_bad"], "validation")
+        val = checked(open_dataset(d["val"], card.imu, card.class_names), d["skip_bad"], "validation")
     augment = Augment.from_config(config["augment"])
-    return (TrainingSet(train, d["size"], augment, config["seed"], imu),
-            TrainingSet(val, d["size"], None, config["seed"], imu) if val is not None else None)
+    preprocess = Preprocess(card, d["size"])  # data.size null: the card's working size
+    return (TrainingSet(train, preprocess, augment, config["seed"]),
+            TrainingSet(val, preprocess, None, config["seed"]) if val is not None else None)
 
 
 def _trainer(config: dict, **extra) -> L.Trainer:
@@ -69,9 +69,9 @@ def _trainer(config: dict, **extra) -> L.Trainer:
 
 def training_plan(config: dict) -> Plan:
     """What ``config`` would train on this machine (the training set is listed, not checked)."""
-    imu = get_config(model_name(config)).imu
+    card = get_config(model_name(config))
     trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    images = len(open_dataset(config["data"]["train"], imu))
+    images = len(open_dataset(config["data"]["train"], card.imu, card.class_names))
     if not images:
         raise DatasetError(f"data.train: the training set at {config['data']['train']} holds no images")
     return plan(config, images, trainer.world_size)
@@ -88,17 +88,17 @@ def train(config: dict, resume: bool = False) -> TrainResult:
         raise FileExistsError(f"{output}: holds an earlier run; give --resume to continue it, or another output")
     if output.is_dir():
         remove_stale_temporaries(output)  # left by a run killed while writing
-    start = resume_point(checkpoints, config, MONITOR) if resume else None
+    card = get_config(model_name(config))
+    start = resume_point(checkpoints, config, best_metric(card)) if resume else None
     L.seed_everything(config["seed"], workers=True, verbose=False)
-    imu = get_config(model_name(config)).imu
-    train_set, val_set = _datasets(config, imu)
+    train_set, val_set = _datasets(config, card)
     t = config["trainer"]
     module = WaSRTraining(config)
     data = WaSRData(config, train_set, val_set, module.progress)
 
     # best.ckpt first, so that the epoch's last.ckpt knows it; one file per name: a redone epoch or
     # step rewrites its checkpoint, never adds NAME-v1.ckpt
-    callbacks = [] if val_set is None else [BestCheckpoint(checkpoints, MONITOR, start.best_score if start else None)]
+    callbacks = [] if val_set is None else [BestCheckpoint(checkpoints, module.best_by, start.best_score if start else None)]
     callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
                                      save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
     if t["checkpoint_every_steps"]:
