@@ -19,8 +19,8 @@ PACKAGE = Path(wasr.__file__).parent
 #: Lowest first.  A module belongs to the longest prefix listed; parts of one layer are independent.
 LAYERS = (
     ("wasr.errors",),
-    ("wasr.files",),
-    ("wasr.imageio", "wasr.outputs", "wasr.mods_format", "wasr.masks", "wasr.palettes"),  # files and formats
+    ("wasr.files", "wasr.image_header"),
+    ("wasr.imageio", "wasr.outputs", "wasr.masks", "wasr.palettes"),  # files and formats
     ("wasr.geometry",),
     ("wasr.viz",),
     ("wasr.data",),

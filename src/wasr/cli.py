@@ -359,7 +359,8 @@ def evaluate(
 def predict(
     source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, or a MODS folder"),
     out: Path = typer.Option(..., "--out", "-o", help="output folder; its tree mirrors SOURCE"),
-    weights: Optional[Path] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors)"),
+    weights: Optional[str] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors), or "
+                                          "'published' (the card's released weights, with --model)"),
     model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
     random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)"),
     palette: MaskColours = typer.Option(MaskColours.lars, help="mask colours, or labels (class ids)"),
@@ -383,7 +384,7 @@ def predict(
     masks: bool = typer.Option(False, help="video: also write each frame's mask"),
     backend: Backend = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is "
                                     "float32 PyTorch)"),
-    size: str = typer.Option("512x384", help="working size WIDTHxHEIGHT"),
+    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)"),
     overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
                                    "--out (only files wasr wrote are removed)"),
     max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
@@ -406,7 +407,7 @@ def predict(
 
     imageio.MAX_PIXELS = max_pixels or imageio.MAX_PIXELS  # every reader of frames and masks obeys it
     name = _model_to_run(weights, model, random_weights)
-    working_size = parse_size(size)
+    working_size = parse_size(size) if size else None
     angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
                      pitch_offset, offsets)
     horizons = HorizonSource.from_options(imu_dir, calib, angles, frame_times, source)
@@ -450,14 +451,14 @@ def export(
                              "<model>.onnx in"),
     model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
     weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
-    size: str = typer.Option("512x384", help="WIDTHxHEIGHT the graph is traced at"),
+    size: Optional[str] = typer.Option(None, help="WIDTHxHEIGHT the graph is traced at (default: the model card's)"),
     dynamic_size: bool = typer.Option(False, help="let height and width vary (multiples of 8)"),
 ) -> None:
     """Export a model to ONNX (dynamic batch) and check it against PyTorch float32."""
     from .inference.export import export_onnx
 
     try:
-        report = export_onnx(model, out, str(weights) if weights else None, parse_size(size), dynamic_size)
+        report = export_onnx(model, out, str(weights) if weights else None, parse_size(size) if size else None, dynamic_size)
     except (ValueError, FileNotFoundError) as e:
         _fail(e)
     typer.echo(f"wrote {report.path}: ONNX Runtime vs PyTorch float32 on a generated scene: relative error "

@@ -7,6 +7,7 @@ from html import escape
 from pathlib import Path
 
 from ..files import write_bytes_atomic
+from ..palettes import PROTOCOL_CLASSES
 from .charts import bar_chart, line_chart
 
 STYLE = """
@@ -63,7 +64,7 @@ def render(record: dict, out: Path) -> str:
     curves = record["curves"]
     loss = line_chart({v: c.get("train/loss", []) for v, c in curves.items()}, "training loss", "step", "loss")
     iou = line_chart({f"{v} {cls}": c.get(f"val/iou_{cls}", []) for v, c in curves.items()
-                      for cls in ("obstacle", "water", "sky")}, "validation IoU (per epoch)", "step", "IoU")
+                      for cls in PROTOCOL_CLASSES}, "validation IoU (per epoch)", "step", "IoU")
     sequences = record["sequences"]
     names = list(next(iter(sequences.values())))
     per_seq = _table(["sequence"] + [f"{m} {what}" for m in sequences for what in ("F1", "edge px")],

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..palettes import PROTOCOL_CLASSES
+
 if TYPE_CHECKING:
     from .options import LarsOptions
     from .summary import Evaluation, LarsScores
@@ -126,7 +128,7 @@ def summarise(frames: list[LarsFrame]) -> LarsScores:
 
     intersection = sum(f.intersection for f in frames)
     union = sum(f.union for f in frames)
-    iou = {name: ratio(float(intersection[c]), float(union[c])) for c, name in enumerate(("obstacle", "water", "sky"))}
+    iou = {name: ratio(float(intersection[c]), float(union[c])) for c, name in enumerate(PROTOCOL_CLASSES)}
     defined = [v for v in iou.values() if v is not None]
     miou = float(np.mean(defined)) if defined else None
     detections = Detections(*(sum(getattr(f, k) for f in frames) for k in ("tp", "fp", "fn")))

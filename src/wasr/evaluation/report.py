@@ -16,6 +16,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..files import write_bytes_atomic
+from ..palettes import PROTOCOL_CLASSES
 from .options import Protocol
 from .summary import Detections, Evaluation, LarsScores, ModsScores, Scores, Summary
 
@@ -57,7 +58,7 @@ def frame_rows(frames: list) -> list[dict]:
             d.pop(key, None)
         for key in ("intersection", "union"):
             if key in d:
-                for name, value in zip(("obstacle", "water", "sky"), d.pop(key)):
+                for name, value in zip(PROTOCOL_CLASSES, d.pop(key)):
                     d[f"{key}_{name}"] = int(value)
         rows.append(d)
     return rows
@@ -119,7 +120,7 @@ def table(summary: Summary) -> str:
     s, o = summary.scores, summary.scores.obstacles
     if summary.protocol is Protocol.LARS:
         seg = s.segmentation
-        ious = "/".join(percent(seg.iou[c], sign="") for c in ("obstacle", "water", "sky"))
+        ious = "/".join(percent(seg.iou[c], sign="") for c in PROTOCOL_CLASSES)
         return "\n".join([
             f"{'protocol':<10}{'frames':>8}{'mIoU':>8}{'IoU o/w/s':>18}{'WE acc':>9}{'TP':>6}{'FP':>6}{'FN':>6}"
             f"{'F1':>8}{'Q':>7}",
