@@ -257,3 +257,20 @@ def test_a_horizon_mask_of_the_wrong_size_names_its_file(frames, tmp_path):
     result = predict(frames, tmp_path / "out", "--imu-dir", tmp_path / "imus", weights="imu")
     assert result.exit_code == 1 and result.output.count("the horizon mask is 10x10 but its frame is 96x72") == 3
     assert str(tmp_path / "imus" / "0001.png") in result.output
+
+
+def test_a_frame_replaced_in_place_is_redone_on_a_rerun(frames, tmp_path):
+    import shutil
+
+    source = tmp_path / "in"
+    shutil.copytree(frames / "in", source)
+    out = tmp_path / "pred"
+    args = ["--out", out, "--weights", frames / "a.safetensors", "--size", "64x48", "--backend", "torch",
+            "--palette", "labels"]
+    assert cli("predict", source, *args).exit_code == 0
+    before = stamps(out)
+    write_image(source / "0002.jpg", np.zeros((72, 96, 3), np.uint8))  # same name, other pixels
+    again = cli("predict", source, *args)
+    assert again.exit_code == 0 and "wrote 1 frames" in again.output and "skipped 2" in again.output, again.output
+    after = stamps(out)
+    assert after["0002.png"] != before["0002.png"] and after["0001.png"] == before["0001.png"]

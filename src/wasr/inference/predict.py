@@ -68,17 +68,29 @@ def _mask(card, labels, palette):
     return labels if palette == "labels" else colorize(labels, card.colours(palette))
 
 
-def _detections_record(name: str, detection) -> str:
-    return json.dumps({"frame": name, **detection.scene.to_dict()})
+def _detections_record(name: str, detection, stamp: list[int] | None = None) -> str:
+    record = {"frame": name, **detection.scene.to_dict()}
+    if stamp is not None:
+        record["input_stamp"] = stamp
+    return json.dumps(record)
 
 
-def _read_records(jsonl: Path) -> dict[str, str]:
-    """{frame: its line} of detections.jsonl; a torn last line from a killed run is dropped."""
+def _stamp(paths) -> list[int] | None:
+    """Size and modification time (ns) of each input file of a frame; None when one is missing."""
+    try:
+        return [v for p in paths for v in (p.stat().st_size, p.stat().st_mtime_ns)]
+    except OSError:
+        return None
+
+
+def _read_records(jsonl: Path) -> dict[str, tuple[str, list | None]]:
+    """{frame: (its line, its inputs' stamp)} of detections.jsonl; a torn last line from a killed run is dropped."""
     records = {}
     if jsonl.is_file():
         for line in jsonl.read_text().splitlines():
             try:
-                records[json.loads(line)["frame"]] = line
+                record = json.loads(line)
+                records[record["frame"]] = (line, record.get("input_stamp"))
             except (json.JSONDecodeError, KeyError, TypeError):
                 continue
     return records
@@ -105,11 +117,14 @@ def _predict_files(detector, root, files, out, palette, overlay, horizons, frame
     records = _read_records(jsonl)
     names = [file.relative_to(root).with_suffix("").as_posix() for file in files]
 
-    def done(name: str) -> bool:
-        return (name in records and (out / f"{name}.png").is_file()
+    masks = horizons.imu_dir if horizons and horizons.imu_dir and detector.config.imu else None
+    stamps = {name: _stamp([file] + ([masks / f"{name}.png"] if masks else [])) for file, name in zip(files, names)}
+
+    def done(name: str) -> bool:  # written, and from the inputs as they are now (a frame replaced in place is redone)
+        return (name in records and records[name][1] == stamps[name] and (out / f"{name}.png").is_file()
                 and (not overlay or (out / "overlays" / f"{name}.jpg").is_file()))
 
-    kept = [records[name] for name in names if done(name)]  # frames to redo lose their old line
+    kept = [records[name][0] for name in names if done(name)]  # frames to redo lose their old line
     write_bytes_atomic(jsonl, "".join(f"{line}\n" for line in kept).encode())
     run = PredictRun()
     with jsonl.open("a") as log:
@@ -129,7 +144,7 @@ def _predict_files(detector, root, files, out, palette, overlay, horizons, frame
                     if overlay:
                         write_image(out / "overlays" / f"{name}.jpg",
                                     detection_overlay(image, detection.labels, detection.scene))
-                    log.write(_detections_record(name, detection) + "\n")
+                    log.write(_detections_record(name, detection, stamps[name]) + "\n")
                     log.flush()
                     run.written += 1
             if progress:
