@@ -324,3 +324,14 @@ def test_a_rerun_replaces_the_earlier_evaluation_and_keeps_what_others_wrote(tmp
     refused = evaluate("--dataset", dataset, "--predictions", predictions, "--out", out)
     assert refused.exit_code == 2 and "notes.txt" in refused.stderr
     assert json.loads((out / "summary.json").read_text())["protocol"] == "lars"  # nothing was touched
+
+
+def test_a_rerun_that_fails_keeps_the_earlier_evaluation(tmp_path):
+    dataset, predictions = mods_copy(tmp_path)
+    out = tmp_path / "eval"
+    assert evaluate("--dataset", dataset, "--predictions", predictions, "--out", out).exit_code == 0
+    before = {name: (out / name).read_bytes() for name in ("summary.json", "frames.csv", "sequences.csv")}
+    (tmp_path / "empty").mkdir()
+    failed = evaluate("--dataset", dataset, "--predictions", tmp_path / "empty", "--out", out)
+    assert failed.exit_code == 2
+    assert {name: (out / name).read_bytes() for name in before} == before  # nothing lost to the failed run

@@ -344,7 +344,7 @@ def evaluate(
     options = options_for(protocol, corrected, palette=palette, offsets=offsets, mapping=mapping,
                           calibration=calib_dir, missing="skip" if skip_missing else None, workers=workers,
                           method=method, rectified=rectified)
-    with OutputFolder(out, "evaluate", overwrite=True), Progress(transient=True) as bar:
+    with OutputFolder(out, "evaluate", overwrite=True, rewrites=True), Progress(transient=True) as bar:
         task = bar.add_task(f"evaluating ({protocol.value})", total=None)
         result = run(protocol, dataset, predictions, options,
                      progress=lambda done, total: bar.update(task, completed=done, total=total))

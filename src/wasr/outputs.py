@@ -45,12 +45,15 @@ class OutputFolder:
     notes), leaving records every file now in it in the manifest, also when the command
     fails or is interrupted.  :meth:`record` may be called in between, after each stage.
     ``resumed`` tells whether an earlier run with the same settings is being continued.
+    ``rewrites``: the command replaces each of its files in place (atomically) and removes the
+    ones it no longer writes, so with ``overwrite`` an earlier run's files are kept until then,
+    and a run that fails keeps them.
     """
 
     def __init__(self, root, command: str, settings: dict | None = None, overwrite: bool = False,
-                 resumable: bool = False):
+                 resumable: bool = False, rewrites: bool = False):
         self.root, self.command, self.settings = Path(root), command, settings or {}
-        self.overwrite, self.resumable = overwrite, resumable
+        self.overwrite, self.resumable, self.rewrites = overwrite, resumable, rewrites
         self.resumed = False
         self._lock = None
 
@@ -124,7 +127,7 @@ class OutputFolder:
                 "delete them by hand)")
             refuse(f"holds files wasr did not write ({_listing(foreign)}){interrupted}; nothing was removed: "
                    "move them, or choose another --out")
-        return files
+        return [] if self.rewrites else files
 
     def __enter__(self) -> OutputFolder:
         if self.root.exists() and not self.root.is_dir():
