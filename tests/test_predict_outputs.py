@@ -274,3 +274,17 @@ def test_a_frame_replaced_in_place_is_redone_on_a_rerun(frames, tmp_path):
     assert again.exit_code == 0 and "wrote 1 frames" in again.output and "skipped 2" in again.output, again.output
     after = stamps(out)
     assert after["0002.png"] != before["0002.png"] and after["0001.png"] == before["0001.png"]
+
+
+def test_a_mods_frame_replaced_in_place_is_redone_on_a_rerun(frames, tmp_path):
+    dataset = write_mods([generate_sequence(4, 2, (96, 72))], tmp_path / "mods")
+    out = tmp_path / "out"
+    args = ["predict", dataset, "--source-layout", "mods", "--out", out, "--weights", frames / "imu.safetensors",
+            "--size", "64x48", "--backend", "torch"]
+    assert cli(*args).exit_code == 0
+    same = cli(*args)
+    assert same.exit_code == 0 and "skipped 2" in same.output
+    frame = sorted((dataset / "sequences").glob("*/frames/*.jpg"))[0]
+    write_image(frame, np.zeros((72, 96, 3), np.uint8))  # replaced after its prediction was written
+    again = cli(*args)
+    assert again.exit_code == 0 and "wrote 1 frames" in again.output and "skipped 1" in again.output, again.output

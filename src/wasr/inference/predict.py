@@ -83,6 +83,15 @@ def _stamp(paths) -> list[int] | None:
         return None
 
 
+def _newer_than(output: Path, inputs) -> bool:
+    """``output`` was written after every one of ``inputs`` last changed (a frame replaced in place is redone)."""
+    written = output.stat().st_mtime_ns
+    try:
+        return all(p.stat().st_mtime_ns <= written for p in inputs)
+    except OSError:
+        return False
+
+
 def _read_records(jsonl: Path) -> dict[str, tuple[str, list | None]]:
     """{frame: (its line, its inputs' stamp)} of detections.jsonl; a torn last line from a killed run is dropped."""
     records = {}
@@ -164,7 +173,8 @@ def predict_mods(detector: Detector, dataset, out, overwrite: bool = False, prog
     with OutputFolder(out, "predict", settings, overwrite=overwrite, resumable=True):
         for count, frame in enumerate(frames, start=1):
             target = frame.prediction(out)
-            if target.is_file():
+            inputs = [frame.image] + ([frame.imu] if detector.config.imu else [])
+            if target.is_file() and _newer_than(target, inputs):
                 run.skipped += 1
             else:
                 try:
