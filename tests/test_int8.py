@@ -15,7 +15,7 @@ from wasr.files import sha256
 from wasr.imageio import write_image
 from wasr.inference import backends
 from wasr.inference.detector import Detector
-from wasr.inference.quantize import CalibrationFrame, generated_calibration
+from wasr.inference.quantize import CalibrationFrame, float_convolutions, generated_calibration
 
 pytest.importorskip("nncf")
 pytest.importorskip("openvino")
@@ -39,23 +39,42 @@ def int8(weights):
     return Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE)
 
 
-def test_int8_agrees_with_float32_and_keeps_the_first_convolution_float(int8):
+def test_int8_agrees_with_float32_and_keeps_the_first_convolution_and_the_classifier_float(int8):
     assert int8.precision == "int8"
     assert int8.measure_agreement("openvino-int8", frames=3) > 0.98  # 98.96% measured; auto asks for 99.5%
-    kept = int8_floats(int8)
-    assert kept == [first_convolution(int8)]
-    assert sum(op.get_type_name() == "FakeQuantize" for op in int8._int8_model.get_ordered_ops()) > 40
-
-
-def int8_floats(detector):
-    """The convolutions of the int8 model whose weights are float32 constants (not int8 ones, dequantized)."""
-    return [op.get_friendly_name() for op in detector._int8_model.get_ordered_ops()
-            if op.get_type_name() == "Convolution" and op.input_value(1).get_node().get_type_name() == "Constant"]
+    kept = float_convolutions(int8._int8_model)
+    classifier = [f"__module.net.decoder.aspp.convs.{i}.0/aten::_convolution/Convolution" for i in range(4)]
+    assert kept[0] == first_convolution(int8) and sorted(kept[1:]) == classifier
+    ops = int8._int8_model.get_ordered_ops()
+    assert sum(op.get_type_name() == "Convolution" for op in ops) > len(kept) + 30  # the others int8
+    assert sum(op.get_type_name() == "FakeQuantize" for op in ops) > 40
+    sums = [op for op in ops if op.get_friendly_name().startswith("__module.net.decoder.aspp/aten::add")]
+    assert len(sums) == 3 and not any(v.get_node().get_type_name() == "FakeQuantize"  # the logits' sums float
+                                      for op in sums for v in op.input_values())
 
 
 def first_convolution(detector):
     return next(op.get_friendly_name() for op in detector._openvino().get_ordered_ops()
                 if op.get_type_name() == "Convolution")
+
+
+def test_min_agreement_puts_layers_back_to_float_until_int8_agrees(weights):
+    """NNCF's accuracy control with the argmax agreement on the calibration frames as its metric: layers go
+    back to float32 until int8 agrees as much as asked, where the plain int8 network agreed less."""
+    calibration = generated_calibration(SIZE, count=2)
+    detector = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, calibration=calibration,
+                        min_agreement=0.999)
+    plain = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, calibration=calibration)
+
+    def agreement(d):
+        pairs = [[d.logits(d.prepare(f.image), d.prepare_imu(f.horizon), backend=b) for b in ("openvino", "openvino-int8")]
+                 for f in calibration]
+        return np.mean([(a.argmax(1) == b.argmax(1)).mean() for a, b in pairs])
+
+    assert agreement(plain) < 0.999 <= agreement(detector)
+    assert len(float_convolutions(detector._int8_model)) > len(float_convolutions(plain._int8_model))
+    with pytest.raises(InputError, match="min_agreement 1.5"):
+        Detector("wasr_resnet18_imu", None, backend="openvino-int8", size=SIZE, min_agreement=1.5)
 
 
 def black_frames(count=4):
@@ -90,7 +109,8 @@ def test_a_quantized_file_round_trip(int8, weights, tmp_path):
     assert json.loads(xml.with_suffix(".json").read_text()) == record
     assert record["model"] == "wasr_resnet18_imu" and record["size"] == list(SIZE)
     assert record["weights"] == int8.weights_digest
-    assert record["agreement"] == int8.measure_agreement("openvino-int8") and record["float_layers"] == int8_floats(int8)
+    assert record["agreement"] == int8.measure_agreement("openvino-int8") and record["min_agreement"] is None
+    assert record["float_convolutions"] == float_convolutions(int8._int8_model)
     assert [c["name"] for c in record["calibration"]] == [f"generated/7/{i:04d}" for i in range(1, 17)]
     assert all(len(c["sha256"]) == 64 for c in record["calibration"])
     assert set(record["latency_s"]) == {"openvino-int8", "openvino", "torch"}

@@ -596,6 +596,9 @@ def quantize(
     imu_dir: Optional[Path] = typer.Option(None, help="with --frames, for IMU models: their horizon masks, named "
                                            "as the frames"),
     count: int = typer.Option(16, min=1, help="calibration frames (the first COUNT of --frames, sorted)"),
+    min_agreement: Optional[float] = typer.Option(None, min=0.0, max=1.0, help="keep the layers that cost most "
+                                                  "agreement float32 until int8 agrees this much with float32 on "
+                                                  "the calibration frames, e.g. 0.995 (slow: minutes to hours)"),
     overwrite: bool = typer.Option(False, help="replace a quantized model already at --out"),
 ) -> None:
     """Quantize a model to int8 (OpenVINO IR) for the openvino-int8 backend, and record its calibration
@@ -615,7 +618,8 @@ def quantize(
     working = parse_size(size) if size else config.size
     calibration = (calibration_frames(frames, imu_dir, count, config.imu) if frames is not None
                    else generated_calibration(working, count, config.imu))
-    detector = Detector(name, weights, backend="openvino-int8", size=working, calibration=calibration)
+    detector = Detector(name, weights, backend="openvino-int8", size=working, calibration=calibration,
+                        min_agreement=min_agreement)
     xml, record = detector.save_quantized(xml)
     latency = record["latency_s"]
     typer.echo(f"wrote {xml} (+ .bin, .json): {name} at {working[0]}x{working[1]}, calibrated on {len(calibration)} "

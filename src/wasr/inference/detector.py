@@ -152,11 +152,14 @@ class Detector:
     ``"published"`` for the weights the card names; None: random weights, the same seeded draw every
     time.  ``quantized``: the ``.xml`` of a quantized model (:mod:`.quantize`) that ``openvino-int8``
     runs; ``calibration``: the frames (:class:`~.quantize.CalibrationFrame`) it is otherwise
-    calibrated on (None: generated scenes).
+    calibrated on (None: generated scenes); ``min_agreement``: the layers that cost most
+    agreement stay float32 until the int8 network agrees this much with float32 on those frames
+    (:func:`~.quantize.quantize_network`).
     """
 
     def __init__(self, model: str = "wasr_resnet18_imu", weights=None, backend: str = "auto", device: str = "auto",
-                 size: tuple[int, int] | None = None, quantized=None, calibration=None):
+                 size: tuple[int, int] | None = None, quantized=None, calibration=None,
+                 min_agreement: float | None = None):
         self.device = _device(device, backend)
         self.config = get_config(model)
         self.preprocess = Preprocess(self.config, size)  # a size that cannot work is refused first
@@ -173,6 +176,10 @@ class Detector:
                              f"not {backend!r}")
         if quantized and calibration:
             raise InputError("give a quantized model or calibration frames to quantize with, not both")
+        if min_agreement is not None and (quantized or not 0 < min_agreement <= 1):
+            raise InputError(f"min_agreement {min_agreement} is for quantizing (not with a quantized model), "
+                             "a share in (0, 1]")
+        self.min_agreement = min_agreement
         if quantized:  # refused before anything is converted; reading it needs OpenVINO alone
             if reason := runtimes.missing("openvino"):
                 raise MissingPackage(reason)
@@ -240,7 +247,8 @@ class Detector:
                                                                      temporal=self.config.context > 0)
             elif backend == "openvino-int8":
                 self._int8_model = (quantize.read_quantized(self.quantized, self._int8_record) if self.quantized
-                                    else quantize.quantize_network(self._openvino(), self.calibration_inputs()))
+                                    else quantize.quantize_network(self._openvino(), self.calibration_inputs(),
+                                                                   self.min_agreement))
                 self._runners[backend] = runtimes.OpenVINOBackend(self._int8_model, "f32")
             else:
                 precision = "bf16" if backend == "openvino-bf16" else "f32"
@@ -257,7 +265,7 @@ class Detector:
         if self._int8_record:
             return self._int8_record["files"]["bin"]
         frames = self.calibration or quantize.generated_calibration(self.size, imu=self.config.imu)
-        return hashlib.sha256(repr([f.record() for f in frames]).encode()).hexdigest()
+        return hashlib.sha256(repr(([f.record() for f in frames], self.min_agreement)).encode()).hexdigest()
 
     def _openvino(self):
         if self._openvino_model is None:
@@ -281,7 +289,8 @@ class Detector:
         quantize.quantized_paths(out, self.config.name)  # a bad name is refused before the (slow) timing
         latency = self.latencies(("openvino-int8", "openvino", "torch"), repeats)
         record = {"model": self.config.name, "size": list(self.size), "weights": self.weights_digest,
-                  "calibration": [f.record() for f in self.calibration], "float_layers": quantize.float_layers(self._int8_model),
+                  "calibration": [f.record() for f in self.calibration], "min_agreement": self.min_agreement,
+                  "float_convolutions": quantize.float_convolutions(self._int8_model),
                   "agreement": self.measure_agreement("openvino-int8"), "agreement_frames": AGREEMENT_FRAMES,
                   "latency_s": latency, "versions": quantize.versions()}
         return quantize.write_quantized(self._int8_model, out, record)

@@ -3,14 +3,18 @@ calibration frames, and the quantized model's files.
 
 :func:`quantize_network` quantizes the weights (per output channel) and activations of every
 convolution to int8 from activation statistics on calibration frames (NNCF's mixed preset:
-asymmetric activations), except the layers :func:`float_layers` keeps in float32.  The calibration frames are a
-user's folder (:func:`calibration_frames`), or generated scenes of seeds apart from those on
-which ``backend="auto"`` scores agreement.
+asymmetric activations), except what :func:`kept_float` keeps in float32 (the first
+convolution and the classifier head); given a minimum agreement it also puts back to float32
+the layers that cost most agreement until the int8 network agrees that much with float32 on
+the calibration frames.  The calibration frames are a user's folder
+(:func:`calibration_frames`), or generated scenes of seeds apart from those on which
+``backend="auto"`` scores agreement.
 
 A quantized model is written as OpenVINO IR (``X.xml`` with its weights ``X.bin``, which
 OpenVINO reads from Python, C++ and its model server) and a record ``X.json``: the model, the
-working size, the weights' digest, the calibration frames (names and SHA-256), the agreement
-with float32 and the latency measured when it was made, and the digests of the IR files.
+working size, the weights' digest, the calibration frames (names and SHA-256), the minimum
+agreement asked for, the convolutions left float32, the agreement with float32 and the latency
+measured when it was made, and the digests of the IR files.
 :func:`read_quantized` refuses a file made for another model, size or weights, and IR files
 that are not the ones the record names.
 """
@@ -87,22 +91,63 @@ def calibration_frames(folder, imu_dir=None, count: int = CALIBRATION_FRAMES, im
     return frames
 
 
-def float_layers(model) -> list[str]:
-    """The convolutions of a converted network that stay float32: the first one (it reads the
-    normalised colours).  Measured on fitted R18-IMU weights (``benchmarks/README.md``, int8),
-    it is the layer whose float32 lifts the agreement (94.3% to 95.9%); the ASPP classifier's
-    float32 does not (94.3% to 94.4% alone, 95.7% with the first)."""
+def kept_float(model) -> list[str]:
+    """The operations of a converted network that stay float32 in every int8 model: the first
+    convolution (it reads the normalised colours) and the classifier head, i.e. the convolutions
+    nearest the output and what lies between them and it (WaSR: the ASPP classifier's four
+    convolutions and the sums that make the logits).  Measured on 30-step fitted R18-IMU weights
+    at 512x384 (``benchmarks/README.md``, int8): the head's float32 lifts the argmax agreement from
+    94.7% to 97.6% at no cost in time, as its outputs are the logits whose argmax is taken."""
     first = next(op for op in model.get_ordered_ops() if op.get_type_name() == "Convolution")
-    return [first.get_friendly_name()]
+    names, stack = [first.get_friendly_name()], [r.input_value(0).get_node() for r in model.get_results()]
+    while stack:
+        op = stack.pop()
+        if op.get_type_name() in ("Constant", "Parameter") or op.get_friendly_name() in names:
+            continue
+        names.append(op.get_friendly_name())
+        if op.get_type_name() != "Convolution":
+            stack.extend(value.get_node() for value in op.input_values())
+    return names
 
 
-def quantize_network(model, inputs: list[list[np.ndarray]]):
+def float_convolutions(quantized) -> list[str]:
+    """The convolutions of an int8 model whose weights are float32 (not int8, dequantized)."""
+    return [op.get_friendly_name() for op in quantized.get_ordered_ops()
+            if op.get_type_name() == "Convolution" and op.input_value(1).get_node().get_type_name() == "Constant"]
+
+
+def quantize_network(model, inputs: list[list[np.ndarray]], min_agreement: float | None = None):
     """The converted network ``model`` with int8 convolutions, calibrated on ``inputs`` (each the
-    network's input arrays); :func:`float_layers` stay float32."""
+    network's input arrays); :func:`kept_float` stays float32.  ``min_agreement``: then the layers
+    that cost most agreement are also put back to float32, one group at a time (NNCF's accuracy
+    control, ranked on 8 of the inputs), until the argmax of the int8 network agrees with that of
+    the float32 one on ``inputs`` at least this much; minutes to hours (``benchmarks/README.md``)."""
     import nncf
 
-    return nncf.quantize(model, nncf.Dataset(inputs), subset_size=len(inputs), preset=nncf.QuantizationPreset.MIXED,
-                         ignored_scope=nncf.IgnoredScope(names=float_layers(model), validate=False))
+    settings = {"subset_size": len(inputs), "preset": nncf.QuantizationPreset.MIXED,
+                "ignored_scope": nncf.IgnoredScope(names=kept_float(model), validate=False)}
+    if min_agreement is None:
+        return nncf.quantize(model, nncf.Dataset(inputs), **settings)
+    from nncf.quantization.advanced_parameters import AdvancedAccuracyRestorerParameters
+
+    reference = _compiled(model)
+    items = [(feeds, reference(feeds)[0].argmax(1)) for feeds in inputs]
+
+    def agreement(compiled, data) -> tuple[float, list[float]]:
+        per_frame = [float((compiled(feeds)[0].argmax(1) == labels).mean()) for feeds, labels in data]
+        return float(np.mean(per_frame)), per_frame
+
+    return nncf.quantize_with_accuracy_control(
+        model, nncf.Dataset(inputs), nncf.Dataset(items, lambda item: item[0]), agreement,
+        max_drop=1.0 - min_agreement, drop_type=nncf.DropType.ABSOLUTE, **settings,
+        advanced_accuracy_restorer_parameters=AdvancedAccuracyRestorerParameters(
+            ranking_subset_size=min(8, len(inputs))))
+
+
+def _compiled(model):
+    import openvino as ov
+
+    return ov.Core().compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
 
 
 def versions() -> dict[str, str]:
