@@ -13,8 +13,10 @@ emulated bf16 is several times slower.  A variant is ``published`` (GitHub
 lojzezust/WaSR's own model, losses and optimizer, read from ``--published``, a clone or a
 bare git folder of it, and imported under another package name so that this project's
 ``wasr`` does not shadow it) or ours with comma-separated options: ``plain`` (none), ``channels_last``, ``foreach`` (the
-multi-tensor RMSprop), ``checkpointing`` (activation checkpointing of the encoder's
-residual blocks), ``compile`` (torch.compile).  Every variant starts from the same seeded
+multi-tensor RMSprop), ``checkpointing`` (what ``trainer.checkpointing`` does: activation
+checkpointing of the encoder's stem and residual stages in segments, and large allocations
+mapped on their own, :func:`wasr.training.lean.map_large_allocations`, which holds for the
+whole process: every variant of an interleaved timing with it), ``compile`` (torch.compile).  Every variant starts from the same seeded
 weights.  All variants are built in one process and step in turn (one warm-up round,
 then ``--steps`` rounds), so that a load from other processes falls on all alike; the
 table gives each one's median step time and its ratio to the first variant's.
@@ -120,7 +122,8 @@ def make_step(name: str, variant: str, published: Path | None, lr: float, bf16: 
         if "channels_last" in options:
             channels_last(model)
         if "checkpointing" in options:
-            lean.checkpoint_blocks(model)
+            lean.checkpoint_encoder(model)
+            lean.map_large_allocations()
         optimizer = torch.optim.RMSprop(parameter_groups(model, lr, 10.0, 20.0), lr=lr, alpha=0.9, momentum=0.9,
                                         weight_decay=1e-6, foreach="foreach" in options)
         net = torch.compile(model) if "compile" in options else model

@@ -32,17 +32,18 @@ def gradients(model, image, imu, labels):
     return loss.detach(), {n: p.grad.clone() for n, p in model.named_parameters()}
 
 
-def twins(dtype=torch.float32):
+def twins(dtype=torch.float32, name="wasr_resnet18_imu"):
     torch.manual_seed(0)
-    a = build_model("wasr_resnet18_imu").to(dtype).train()
-    b = build_model("wasr_resnet18_imu").to(dtype).train()
+    a = build_model(name).to(dtype).train()
+    b = build_model(name).to(dtype).train()
     b.load_state_dict(a.state_dict())
     return a, b
 
 
 def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
-    plain, checkpointed = twins(torch.float64)
-    assert lean.checkpoint_blocks(checkpointed) == 8  # ResNet-18: 2 blocks in each of 4 stages
+    plain, checkpointed = twins(torch.float64, "wasr_resnet34_imu")
+    # ResNet-34's stages of 3, 4, 6 and 3 blocks in segments of 2 + 1, 2 + 2, 3 + 3, 2 + 1, and the stem
+    assert lean.checkpoint_encoder(checkpointed) == 9
     image, imu, labels = batch(plain)
     image = image.double()
     loss_a, grad_a = gradients(plain, image, imu, labels)
@@ -56,13 +57,24 @@ def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
     assert buffers_a.keys() == buffers_b.keys()
     for name in buffers_a:
         assert torch.equal(buffers_a[name], buffers_b[name]), name
-    assert int(buffers_b["backbone.layer3.0.bn1.num_batches_tracked"]) == 1
+    for name in ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2"):  # stem, segment start, end
+        assert int(buffers_b[f"{name}.num_batches_tracked"]) == 1
     assert checkpointed.state_dict().keys() == plain.state_dict().keys()  # the weights keep their names
+
+
+def test_the_encoder_is_checkpointed_in_segments_of_about_the_square_root_of_a_stage():
+    with torch.device("meta"):
+        model = build_model("wasr_resnet101_imu")
+    stages = [model.backbone.layer1, model.backbone.layer2, model.backbone.layer3, model.backbone.layer4]
+    assert [[len(s) for s in lean._segments(stage)] for stage in stages] == [[2, 1], [2, 2], [5, 5, 5, 5, 3], [2, 1]]
+    names = list(model.state_dict())
+    assert lean.checkpoint_encoder(model) == 1 + 2 + 2 + 5 + 2  # the stem and the segments
+    assert list(model.state_dict()) == names
 
 
 def test_checkpointed_blocks_run_as_before_in_evaluation():
     plain, checkpointed = twins()
-    lean.checkpoint_blocks(checkpointed)
+    lean.checkpoint_encoder(checkpointed)
     image, imu, _ = batch(plain, 1)
     with torch.no_grad():
         torch.testing.assert_close(checkpointed.eval()(image, imu)["logits"], plain.eval()(image, imu)["logits"])

@@ -129,9 +129,12 @@ class ResNetEncoder(nn.Module):
         self.channels = {"skip1": 64 * wide, "skip2": 128 * wide,
                          "aux": 256 * wide, "out": 512 * wide}
 
+    def stem(self, x: torch.Tensor) -> torch.Tensor:
+        """conv1, bn1, relu and maxpool: the input of ``layer1``, at stride 4."""
+        return self.maxpool(self.relu(self.bn1(self.conv1(x))))
+
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-        skip1 = self.layer1(x)
+        skip1 = self.layer1(self.stem(x))
         skip2 = self.layer2(skip1)
         aux = self.layer3(skip2)
         out = self.layer4(aux)

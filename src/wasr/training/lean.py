@@ -8,11 +8,36 @@ on (benchmarks/README.md, "Training step", has what each one measured on the CPU
 
 from __future__ import annotations
 
+import ctypes
+import math
+import os
 from contextlib import contextmanager, nullcontext
 
 import torch
 from torch import nn
 from torch.utils.checkpoint import checkpoint
+
+from ..models.encoders import ResNetEncoder
+
+
+#: glibc's ``M_MMAP_THRESHOLD`` (malloc.h) and the value :func:`map_large_allocations` fixes it at,
+#: glibc's own starting one.
+_M_MMAP_THRESHOLD, MMAP_THRESHOLD = -3, 128 * 1024
+
+
+def map_large_allocations() -> bool:
+    """Serve each allocation of :data:`MMAP_THRESHOLD` bytes or more from a memory mapping of its
+    own, given back to the system when it is freed (glibc's ``mallopt(M_MMAP_THRESHOLD)``, for
+    the whole process).  Left alone, glibc raises that threshold to the size of each large
+    block freed (up to 32 MiB), so that a step's later activations come from heaps which keep
+    the freed memory, in pieces too small for the next tensors: benchmarks/README.md, "Peak
+    memory, 2026-12-21 evening", has what that adds to a step's peak.  False (and nothing
+    changed) where the C library is not glibc."""
+    try:
+        os.confstr("CS_GNU_LIBC_VERSION")
+    except (AttributeError, ValueError, OSError):
+        return False
+    return bool(ctypes.CDLL(None).mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
 
 
 def channels_last_input(image: torch.Tensor) -> torch.Tensor:
@@ -20,11 +45,11 @@ def channels_last_input(image: torch.Tensor) -> torch.Tensor:
 
 
 @contextmanager
-def _frozen_statistics(module: nn.Module):
-    """Batch norms of ``module`` with a momentum of 0 and their batch count put back after:
-    the recomputation of a checkpointed block must not count the batch twice.  (Switching
+def _frozen_statistics(modules: list[nn.Module]):
+    """The batch norms in ``modules`` with a momentum of 0 and their batch count put back after:
+    the recomputation of a checkpointed part must not count the batch twice.  (Switching
     the statistics off instead would change which tensors the recomputation saves.)"""
-    norms = [(m, m.momentum, m.num_batches_tracked.clone()) for m in module.modules()
+    norms = [(m, m.momentum, m.num_batches_tracked.clone()) for part in modules for m in part.modules()
              if isinstance(m, nn.modules.batchnorm._BatchNorm) and m.track_running_stats]
     for m, _, _ in norms:
         m.momentum = 0.0
@@ -36,24 +61,49 @@ def _frozen_statistics(module: nn.Module):
             m.num_batches_tracked.copy_(count)
 
 
-def _checkpointed(block: nn.Module):
-    """``block``'s forward, recomputed in the backward pass instead of keeping its activations."""
-    forward = block.forward
-
+def _checkpointed(forward, owner: nn.Module, modules: list[nn.Module]):
+    """``forward`` (which runs ``modules``), recomputed in the backward pass instead of keeping
+    its activations while ``owner`` trains."""
     def run(x: torch.Tensor) -> torch.Tensor:
-        if not (block.training and torch.is_grad_enabled()):
+        if not (owner.training and torch.is_grad_enabled()):
             return forward(x)
         return checkpoint(forward, x, use_reentrant=False,
-                          context_fn=lambda: (nullcontext(), _frozen_statistics(block)))
+                          context_fn=lambda: (nullcontext(), _frozen_statistics(modules)))
     return run
 
 
-def checkpoint_blocks(model: nn.Module) -> int:
-    """Checkpoint every residual block of ``model.backbone``'s stages (``layer1`` ...
-    ``layer4``): each block's forward is replaced on the instance, so the weights keep their
-    names.  Returns how many blocks; 0 when the backbone has no such stages."""
-    blocks = [block for name in ("layer1", "layer2", "layer3", "layer4")
-              if isinstance(stage := getattr(model.backbone, name, None), nn.Sequential) for block in stage]
-    for block in blocks:
-        block.forward = _checkpointed(block)
-    return len(blocks)
+def _segments(stage: nn.Sequential) -> list[list[nn.Module]]:
+    """``stage``'s blocks in runs of ceil(sqrt(n)) (Chen et al. 2016, "Training Deep Nets with
+    Sublinear Memory Cost"): n/k segment inputs kept, k blocks' activations recomputed at once."""
+    blocks = list(stage)
+    size = math.isqrt(len(blocks) - 1) + 1 if blocks else 1
+    return [blocks[i:i + size] for i in range(0, len(blocks), size)]
+
+
+def _in_turn(blocks: list[nn.Module]):
+    def forward(x: torch.Tensor) -> torch.Tensor:
+        for block in blocks:
+            x = block(x)
+        return x
+    return forward
+
+
+def checkpoint_encoder(model: nn.Module) -> int:
+    """Checkpoint ``model.backbone``, a :class:`~wasr.models.encoders.ResNetEncoder`: its stem
+    (conv1 ... maxpool) and each residual stage (``layer1`` ... ``layer4``) in segments of
+    consecutive blocks (:func:`_segments`); only each segment's input is kept, and each block is
+    recomputed once, as when every block is its own segment.  The forwards are replaced on
+    the instances, so the weights keep their names.  Returns how many parts are checkpointed
+    (the stem and the segments); 0 when the backbone is no ResNet encoder."""
+    backbone = model.backbone
+    if not isinstance(backbone, ResNetEncoder):
+        return 0
+    stem = [backbone.conv1, backbone.bn1, backbone.relu, backbone.maxpool]
+    backbone.stem = _checkpointed(backbone.stem, backbone, stem)
+    parts = 1
+    for name in ("layer1", "layer2", "layer3", "layer4"):
+        stage = getattr(backbone, name)
+        segments = [_checkpointed(_in_turn(blocks), stage, blocks) for blocks in _segments(stage)]
+        stage.forward = _in_turn(segments)
+        parts += len(segments)
+    return parts

@@ -91,9 +91,11 @@ class WaSRTraining(L.LightningModule):
         """The ``trainer.channels_last``, ``trainer.checkpointing`` and ``trainer.compile`` options."""
         if t["channels_last"]:
             channels_last(self.model)
-        if t["checkpointing"] and not lean.checkpoint_blocks(self.model):
-            raise InputError(f"trainer.checkpointing: {self.name}'s encoder has no residual stages (layer1 ... "
-                             "layer4) to checkpoint; set it to false")
+        if t["checkpointing"]:
+            if not lean.checkpoint_encoder(self.model):
+                raise InputError(f"trainer.checkpointing: {self.name}'s encoder is no ResNet (with residual stages "
+                                 "layer1 ... layer4) to checkpoint; set it to false")
+            lean.map_large_allocations()
         if t["compile"]:
             self.model.compile()
 
