@@ -122,7 +122,7 @@ def make_step(name: str, variant: str, published: Path | None, lr: float, bf16: 
         if "channels_last" in options:
             channels_last(model)
         if "checkpointing" in options:
-            lean.checkpoint_encoder(model)
+            lean.checkpoint_model(model)
             lean.map_large_allocations()
         optimizer = torch.optim.RMSprop(parameter_groups(model, lr, 10.0, 20.0), lr=lr, alpha=0.9, momentum=0.9,
                                         weight_decay=1e-6, foreach="foreach" in options)

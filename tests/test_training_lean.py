@@ -40,10 +40,14 @@ def twins(dtype=torch.float32, name="wasr_resnet18_imu"):
     return a, b
 
 
-def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
-    plain, checkpointed = twins(torch.float64, "wasr_resnet34_imu")
-    # ResNet-34's stages of 3, 4, 6 and 3 blocks in segments of 2 + 1, 2 + 2, 3 + 3, 2 + 1, and the stem
-    assert lean.checkpoint_encoder(checkpointed) == 9
+# the stem, the stages in segments (ResNet-34's 3, 4, 6 and 3 blocks: 2 + 1, 2 + 2, 3 + 3, 2 + 1;
+# ResNet-18's 2 blocks: one each) and the decoder's stride-8 half; batch norms in each of them
+@pytest.mark.parametrize("model, parts, norms", [
+    ("wasr_resnet34_imu", 10, ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2", "decoder.ffm1.bn1")),
+    ("wasr_resnet18", 6, ("backbone.bn1", "backbone.layer4.1.bn2", "decoder.arm2.0.bn1", "decoder.ffm.bn1"))])
+def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once(model, parts, norms):
+    plain, checkpointed = twins(torch.float64, model)
+    assert lean.checkpoint_model(checkpointed) == parts
     image, imu, labels = batch(plain)
     image = image.double()
     loss_a, grad_a = gradients(plain, image, imu, labels)
@@ -57,8 +61,8 @@ def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
     assert buffers_a.keys() == buffers_b.keys()
     for name in buffers_a:
         assert torch.equal(buffers_a[name], buffers_b[name]), name
-    for name in ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2"):  # stem, segment start, end
-        assert int(buffers_b[f"{name}.num_batches_tracked"]) == 1
+    for norm in norms:
+        assert int(buffers_b[f"{norm}.num_batches_tracked"]) == 1, norm
     assert checkpointed.state_dict().keys() == plain.state_dict().keys()  # the weights keep their names
 
 
@@ -68,13 +72,13 @@ def test_the_encoder_is_checkpointed_in_segments_of_about_the_square_root_of_a_s
     stages = [model.backbone.layer1, model.backbone.layer2, model.backbone.layer3, model.backbone.layer4]
     assert [[len(s) for s in lean._segments(stage)] for stage in stages] == [[2, 1], [2, 2], [5, 5, 5, 5, 3], [2, 1]]
     names = list(model.state_dict())
-    assert lean.checkpoint_encoder(model) == 1 + 2 + 2 + 5 + 2  # the stem and the segments
+    assert lean.checkpoint_model(model) == 1 + 2 + 2 + 5 + 2 + 1  # the stem, the segments, decoder.fuse
     assert list(model.state_dict()) == names
 
 
 def test_checkpointed_blocks_run_as_before_in_evaluation():
     plain, checkpointed = twins()
-    lean.checkpoint_encoder(checkpointed)
+    lean.checkpoint_model(checkpointed)
     image, imu, _ = batch(plain, 1)
     with torch.no_grad():
         torch.testing.assert_close(checkpointed.eval()(image, imu)["logits"], plain.eval()(image, imu)["logits"])

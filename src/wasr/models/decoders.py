@@ -31,9 +31,12 @@ class WaSRDecoder(nn.Module):
         self.ffm = FeatureFusionModule(skip1, out, width)
         self.aspp = ASPPv2(width, CLASSIFIER_RATES, num_classes)
 
+    def fuse(self, out: torch.Tensor, skip2: torch.Tensor) -> torch.Tensor:
+        """The stride-8 half: ARM(out) + ARM_last(skip2)."""
+        return self.arm1(out) + self.arm2(skip2)
+
     def forward(self, features: dict[str, torch.Tensor], imu_mask=None) -> torch.Tensor:
-        fused = self.arm1(features["out"]) + self.arm2(features["skip2"])
-        return self.aspp(self.ffm(features["skip1"], fused))
+        return self.aspp(self.ffm(features["skip1"], self.fuse(features["out"], features["skip2"])))
 
 
 def _resize_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
@@ -57,10 +60,13 @@ class WaSRIMUDecoder(nn.Module):
         self.ffm = FeatureFusionModule(skip1 + 1, width, width)
         self.aspp = ASPPv2(width, CLASSIFIER_RATES, num_classes)
 
+    def fuse(self, out: torch.Tensor, skip2: torch.Tensor, m8: torch.Tensor) -> torch.Tensor:
+        """The stride-8 half: FFM1(ARM(out + mask), ASPP1(out)) + ARM_last(skip2 + mask)."""
+        f1 = self.ffm1(self.arm1(torch.cat([out, m8], dim=1)), self.aspp1(out))
+        return f1 + self.arm2(torch.cat([skip2, m8], dim=1))
+
     def forward(self, features: dict[str, torch.Tensor], imu_mask: torch.Tensor) -> torch.Tensor:
         out, skip1, skip2 = features["out"], features["skip1"], features["skip2"]
         mask = imu_mask.to(out.dtype).unsqueeze(1)
         m8, m4 = _resize_mask(mask, out), _resize_mask(mask, skip1)
-        f1 = self.ffm1(self.arm1(torch.cat([out, m8], dim=1)), self.aspp1(out))
-        fused = f1 + self.arm2(torch.cat([skip2, m8], dim=1))
-        return self.aspp(self.ffm(torch.cat([skip1, m4], dim=1), fused))
+        return self.aspp(self.ffm(torch.cat([skip1, m4], dim=1), self.fuse(out, skip2, m8)))

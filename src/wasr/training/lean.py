@@ -17,6 +17,7 @@ import torch
 from torch import nn
 from torch.utils.checkpoint import checkpoint
 
+from ..models.decoders import WaSRDecoder, WaSRIMUDecoder
 from ..models.encoders import ResNetEncoder
 
 
@@ -64,10 +65,10 @@ def _frozen_statistics(modules: list[nn.Module]):
 def _checkpointed(forward, owner: nn.Module, modules: list[nn.Module]):
     """``forward`` (which runs ``modules``), recomputed in the backward pass instead of keeping
     its activations while ``owner`` trains."""
-    def run(x: torch.Tensor) -> torch.Tensor:
+    def run(*inputs: torch.Tensor) -> torch.Tensor:
         if not (owner.training and torch.is_grad_enabled()):
-            return forward(x)
-        return checkpoint(forward, x, use_reentrant=False,
+            return forward(*inputs)
+        return checkpoint(forward, *inputs, use_reentrant=False,
                           context_fn=lambda: (nullcontext(), _frozen_statistics(modules)))
     return run
 
@@ -88,14 +89,15 @@ def _in_turn(blocks: list[nn.Module]):
     return forward
 
 
-def checkpoint_encoder(model: nn.Module) -> int:
+def checkpoint_model(model: nn.Module) -> int:
     """Checkpoint ``model.backbone``, a :class:`~wasr.models.encoders.ResNetEncoder`: its stem
     (conv1 ... maxpool) and each residual stage (``layer1`` ... ``layer4``) in segments of
-    consecutive blocks (:func:`_segments`); only each segment's input is kept, and each block is
-    recomputed once, as when every block is its own segment.  The forwards are replaced on
-    the instances, so the weights keep their names.  Returns how many parts are checkpointed
-    (the stem and the segments); 0 when the backbone is no ResNet encoder."""
-    backbone = model.backbone
+    consecutive blocks (:func:`_segments`), and the stride-8 half of a WaSR decoder
+    (``decoder.fuse``).  Only each part's inputs are kept; each block is recomputed once, as
+    when every block is its own segment.  The forwards are replaced on the instances, so the
+    weights keep their names.  Returns how many parts are checkpointed; 0 when the backbone is
+    no ResNet encoder."""
+    backbone, decoder = model.backbone, getattr(model, "decoder", None)
     if not isinstance(backbone, ResNetEncoder):
         return 0
     stem = [backbone.conv1, backbone.bn1, backbone.relu, backbone.maxpool]
@@ -106,4 +108,7 @@ def checkpoint_encoder(model: nn.Module) -> int:
         segments = [_checkpointed(_in_turn(blocks), stage, blocks) for blocks in _segments(stage)]
         stage.forward = _in_turn(segments)
         parts += len(segments)
+    if isinstance(decoder, (WaSRDecoder, WaSRIMUDecoder)):
+        decoder.fuse = _checkpointed(decoder.fuse, decoder, [decoder])
+        parts += 1
     return parts

@@ -92,7 +92,7 @@ class WaSRTraining(L.LightningModule):
         if t["channels_last"]:
             channels_last(self.model)
         if t["checkpointing"]:
-            if not lean.checkpoint_encoder(self.model):
+            if not lean.checkpoint_model(self.model):
                 raise InputError(f"trainer.checkpointing: {self.name}'s encoder is no ResNet (with residual stages "
                                  "layer1 ... layer4) to checkpoint; set it to false")
             lean.map_large_allocations()
