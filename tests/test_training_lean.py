@@ -2,6 +2,9 @@
 compiled graph change the cost of a step, never what it computes."""
 
 import csv
+import os
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -104,6 +107,30 @@ def test_channels_last_takes_a_temporal_model_with_its_5d_convolution():
     five = [p for p in model.parameters() if p.ndim == 5]
     assert five and all(p.is_contiguous() for p in five)
     assert all(p.is_contiguous(memory_format=torch.channels_last) for p in model.parameters() if p.ndim == 4)
+
+
+FREED = """
+import os, torch
+from wasr.training import lean
+page = os.sysconf("SC_PAGE_SIZE")
+def resident():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * page
+torch.ones(6 * 2 ** 20).sum()  # a 24 MiB block freed: glibc raises its threshold to that
+print(lean.map_large_allocations())
+x = torch.ones(2 ** 22)  # 16 MiB
+held = resident()
+del x
+print((held - resident()) / 2 ** 20)
+"""
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm") or not hasattr(os, "confstr")
+                    or "CS_GNU_LIBC_VERSION" not in os.confstr_names, reason="glibc on Linux only")
+def test_large_allocations_go_back_to_the_system_when_freed():
+    out = subprocess.run([sys.executable, "-c", FREED], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "True"
+    assert float(out[1]) > 15  # the 16 MiB tensor's memory, given back when it was freed
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,12 @@
 """What makes a training step cheaper without changing what it computes: channels-last
 memory layout (:func:`wasr.models.memory_format.channels_last`), activation checkpointing
-of the encoder's residual blocks, a compiled graph.
+(:func:`checkpoint_model`: the encoder in segments, the decoder's stride-8 half) with
+large allocations given back to the system as soon as they are freed
+(:func:`map_large_allocations`), a compiled graph.
 
-``trainer.channels_last``, ``trainer.checkpointing`` and ``trainer.compile`` switch them
-on (benchmarks/README.md, "Training step", has what each one measured on the CPU).
+``trainer.channels_last``, ``trainer.checkpointing`` (both parts of the second) and
+``trainer.compile`` switch them on (benchmarks/README.md, "Training step", has what each
+one measured on the CPU).
 """
 
 from __future__ import annotations
