@@ -13,11 +13,11 @@ emulated bf16 is several times slower.  A variant is ``published`` (GitHub
 lojzezust/WaSR's own model, losses and optimizer, read from ``--published``, a clone or a
 bare git folder of it, and imported under another package name so that this project's
 ``wasr`` does not shadow it) or ours with comma-separated options: ``plain`` (none), ``channels_last``, ``foreach`` (the
-multi-tensor RMSprop), ``checkpointing`` (what ``trainer.checkpointing`` does: activation
-checkpointing of the encoder's stem and residual stages in segments, and large allocations
-mapped on their own, :func:`wasr.training.lean.map_large_allocations`, which holds for the
-whole process: every variant of an interleaved timing with it), ``compile`` (torch.compile).  Every variant starts from the same seeded
-weights.  All variants are built in one process and step in turn (one warm-up round,
+multi-tensor RMSprop), ``checkpointing`` (what ``trainer.checkpointing`` does:
+:func:`wasr.training.lean.checkpoint_model`, the encoder in segments and the decoder's
+stride-8 half, and :func:`wasr.training.lean.map_large_allocations`, which holds for the
+whole process, so that every variant of an interleaved timing runs with it),
+``compile`` (torch.compile).  Every variant starts from the same seeded weights.  All variants are built in one process and step in turn (one warm-up round,
 then ``--steps`` rounds), so that a load from other processes falls on all alike; the
 table gives each one's median step time and its ratio to the first variant's.
 ``--memory``: each variant also runs two steps in a process of its own, whose peak
