@@ -15,7 +15,7 @@ bare git folder of it, and imported under another package name so that this proj
 ``wasr`` does not shadow it) or ours with comma-separated options: ``plain`` (none), ``channels_last``, ``foreach`` (the
 multi-tensor RMSprop), ``checkpointing`` (what ``trainer.checkpointing`` does:
 :func:`wasr.training.lean.checkpoint_model`, the encoder in segments and the decoder's
-stride-8 half, and :func:`wasr.training.lean.map_large_allocations`, which holds for the
+stride-8 half and stride-4 FFM, and :func:`wasr.training.lean.map_large_allocations`, which holds for the
 whole process, so that every variant of an interleaved timing runs with it),
 ``compile`` (torch.compile).  Every variant starts from the same seeded weights.  All variants are built in one process and step in turn (one warm-up round,
 then ``--steps`` rounds), so that a load from other processes falls on all alike; the

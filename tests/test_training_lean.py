@@ -44,10 +44,11 @@ def twins(dtype=torch.float32, name="wasr_resnet18_imu"):
 
 
 # the stem, the stages in segments (ResNet-34's 3, 4, 6 and 3 blocks: 2 + 1, 2 + 2, 3 + 3, 2 + 1;
-# ResNet-18's 2 blocks: one each) and the decoder's stride-8 half; batch norms in each of them
+# ResNet-18's 2 blocks: one each), the decoder's stride-8 half and its FFM; batch norms in each of them
 @pytest.mark.parametrize("model, parts, norms", [
-    ("wasr_resnet34_imu", 10, ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2", "decoder.ffm1.bn1")),
-    ("wasr_resnet18", 6, ("backbone.bn1", "backbone.layer4.1.bn2", "decoder.arm2.0.bn1", "decoder.ffm.bn1"))])
+    ("wasr_resnet34_imu", 11, ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2", "decoder.ffm1.bn1",
+                                "decoder.ffm.bn1")),
+    ("wasr_resnet18", 7, ("backbone.bn1", "backbone.layer4.1.bn2", "decoder.arm2.0.bn1", "decoder.ffm.bn1"))])
 def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once(model, parts, norms):
     plain, checkpointed = twins(torch.float64, model)
     assert lean.checkpoint_model(checkpointed) == parts
@@ -75,7 +76,7 @@ def test_the_encoder_is_checkpointed_in_segments_of_about_the_square_root_of_a_s
     stages = [model.backbone.layer1, model.backbone.layer2, model.backbone.layer3, model.backbone.layer4]
     assert [[len(s) for s in lean._segments(stage)] for stage in stages] == [[2, 1], [2, 2], [5, 5, 5, 5, 3], [2, 1]]
     names = list(model.state_dict())
-    assert lean.checkpoint_model(model) == 1 + 2 + 2 + 5 + 2 + 1  # the stem, the segments, decoder.fuse
+    assert lean.checkpoint_model(model) == 1 + 2 + 2 + 5 + 2 + 2  # the stem, the segments, decoder.fuse and .ffm
     assert list(model.state_dict()) == names
 
 

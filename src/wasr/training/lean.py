@@ -1,6 +1,6 @@
 """What makes a training step cheaper without changing what it computes: channels-last
 memory layout (:func:`wasr.models.memory_format.channels_last`), activation checkpointing
-(:func:`checkpoint_model`: the encoder in segments, the decoder's stride-8 half) with
+(:func:`checkpoint_model`: the encoder in segments, the decoder's fusions) with
 large allocations given back to the system as soon as they are freed
 (:func:`map_large_allocations`), a compiled graph.
 
@@ -95,9 +95,11 @@ def _in_turn(blocks: list[nn.Module]):
 def checkpoint_model(model: nn.Module) -> int:
     """Checkpoint ``model.backbone``, a :class:`~wasr.models.encoders.ResNetEncoder`: its stem
     (conv1 ... maxpool) and each residual stage (``layer1`` ... ``layer4``) in segments of
-    consecutive blocks (:func:`_segments`), and the stride-8 half of a WaSR decoder
-    (``decoder.fuse``).  Only each part's inputs are kept; each block is recomputed once, as
-    when every block is its own segment.  The forwards are replaced on the instances, so the
+    consecutive blocks (:func:`_segments`), and of a WaSR decoder the stride-8 half
+    (``decoder.fuse``) and the stride-4 fusion (``decoder.ffm``), so that their activations
+    are not held while the ASPP classifier's backward pass takes its working memory.  Only
+    each part's inputs are kept; each block is recomputed once, as when every block is its
+    own segment.  The forwards are replaced on the instances, so the
     weights keep their names.  Returns how many parts are checkpointed; 0 when the backbone is
     no ResNet encoder."""
     backbone, decoder = model.backbone, getattr(model, "decoder", None)
@@ -113,5 +115,6 @@ def checkpoint_model(model: nn.Module) -> int:
         parts += len(segments)
     if isinstance(decoder, (WaSRDecoder, WaSRIMUDecoder)):
         decoder.fuse = _checkpointed(decoder.fuse, decoder, [decoder])
-        parts += 1
+        decoder.ffm.forward = _checkpointed(decoder.ffm.forward, decoder.ffm, [decoder.ffm])
+        parts += 2
     return parts
