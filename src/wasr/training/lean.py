@@ -80,11 +80,12 @@ def _segments(stage: nn.Sequential) -> list[list[nn.Module]]:
     """``stage``'s blocks in runs of ceil(sqrt(n)) (Chen et al. 2016, "Training Deep Nets with
     Sublinear Memory Cost"): n/k segment inputs kept, k blocks' activations recomputed at once."""
     blocks = list(stage)
-    size = math.isqrt(len(blocks) - 1) + 1 if blocks else 1
+    size = math.isqrt(len(blocks) - 1) + 1
     return [blocks[i:i + size] for i in range(0, len(blocks), size)]
 
 
-def _in_turn(blocks: list[nn.Module]):
+def _in_turn(blocks: list):
+    """The forward of ``blocks`` (modules or functions) one after the other."""
     def forward(x: torch.Tensor) -> torch.Tensor:
         for block in blocks:
             x = block(x)
@@ -99,9 +100,8 @@ def checkpoint_model(model: nn.Module) -> int:
     (``decoder.fuse``) and the stride-4 fusion (``decoder.ffm``), so that their activations
     are not held while the ASPP classifier's backward pass takes its working memory.  Only
     each part's inputs are kept; each block is recomputed once, as when every block is its
-    own segment.  The forwards are replaced on the instances, so the
-    weights keep their names.  Returns how many parts are checkpointed; 0 when the backbone is
-    no ResNet encoder."""
+    own segment.  The forwards are replaced on the instances, so the weights keep their
+    names.  Returns how many parts are checkpointed; 0 when the backbone is no ResNet encoder."""
     backbone, decoder = model.backbone, getattr(model, "decoder", None)
     if not isinstance(backbone, ResNetEncoder):
         return 0
