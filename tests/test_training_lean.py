@@ -2,6 +2,9 @@
 compiled graph change the cost of a step, never what it computes."""
 
 import csv
+import os
+import subprocess
+import sys
 
 import pytest
 import torch
@@ -32,17 +35,23 @@ def gradients(model, image, imu, labels):
     return loss.detach(), {n: p.grad.clone() for n, p in model.named_parameters()}
 
 
-def twins(dtype=torch.float32):
+def twins(dtype=torch.float32, name="wasr_resnet18_imu"):
     torch.manual_seed(0)
-    a = build_model("wasr_resnet18_imu").to(dtype).train()
-    b = build_model("wasr_resnet18_imu").to(dtype).train()
+    a = build_model(name).to(dtype).train()
+    b = build_model(name).to(dtype).train()
     b.load_state_dict(a.state_dict())
     return a, b
 
 
-def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
-    plain, checkpointed = twins(torch.float64)
-    assert lean.checkpoint_blocks(checkpointed) == 8  # ResNet-18: 2 blocks in each of 4 stages
+# the stem, the stages in segments (ResNet-34's 3, 4, 6 and 3 blocks: 2 + 1, 2 + 2, 3 + 3, 2 + 1;
+# ResNet-18's 2 blocks: one each), the decoder's stride-8 half and its FFM; batch norms in each of them
+@pytest.mark.parametrize("model, parts, norms", [
+    ("wasr_resnet34_imu", 11, ("backbone.bn1", "backbone.layer3.0.bn1", "backbone.layer3.5.bn2", "decoder.ffm1.bn1",
+                                "decoder.ffm.bn1")),
+    ("wasr_resnet18", 7, ("backbone.bn1", "backbone.layer4.1.bn2", "decoder.arm2.0.bn1", "decoder.ffm.bn1"))])
+def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once(model, parts, norms):
+    plain, checkpointed = twins(torch.float64, model)
+    assert lean.checkpoint_model(checkpointed) == parts
     image, imu, labels = batch(plain)
     image = image.double()
     loss_a, grad_a = gradients(plain, image, imu, labels)
@@ -56,13 +65,24 @@ def test_checkpointing_gives_the_same_gradients_and_counts_each_batch_once():
     assert buffers_a.keys() == buffers_b.keys()
     for name in buffers_a:
         assert torch.equal(buffers_a[name], buffers_b[name]), name
-    assert int(buffers_b["backbone.layer3.0.bn1.num_batches_tracked"]) == 1
+    for norm in norms:
+        assert int(buffers_b[f"{norm}.num_batches_tracked"]) == 1, norm
     assert checkpointed.state_dict().keys() == plain.state_dict().keys()  # the weights keep their names
+
+
+def test_the_encoder_is_checkpointed_in_segments_of_about_the_square_root_of_a_stage():
+    with torch.device("meta"):
+        model = build_model("wasr_resnet101_imu")
+    stages = [model.backbone.layer1, model.backbone.layer2, model.backbone.layer3, model.backbone.layer4]
+    assert [[len(s) for s in lean._segments(stage)] for stage in stages] == [[2, 1], [2, 2], [5, 5, 5, 5, 3], [2, 1]]
+    names = list(model.state_dict())
+    assert lean.checkpoint_model(model) == 1 + 2 + 2 + 5 + 2 + 2  # the stem, the segments, decoder.fuse and .ffm
+    assert list(model.state_dict()) == names
 
 
 def test_checkpointed_blocks_run_as_before_in_evaluation():
     plain, checkpointed = twins()
-    lean.checkpoint_blocks(checkpointed)
+    lean.checkpoint_model(checkpointed)
     image, imu, _ = batch(plain, 1)
     with torch.no_grad():
         torch.testing.assert_close(checkpointed.eval()(image, imu)["logits"], plain.eval()(image, imu)["logits"])
@@ -88,6 +108,30 @@ def test_channels_last_takes_a_temporal_model_with_its_5d_convolution():
     five = [p for p in model.parameters() if p.ndim == 5]
     assert five and all(p.is_contiguous() for p in five)
     assert all(p.is_contiguous(memory_format=torch.channels_last) for p in model.parameters() if p.ndim == 4)
+
+
+FREED = """
+import os, torch
+from wasr.training import lean
+page = os.sysconf("SC_PAGE_SIZE")
+def resident():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * page
+torch.ones(6 * 2 ** 20).sum()  # a 24 MiB block freed: glibc raises its threshold to that
+print(lean.map_large_allocations())
+x = torch.ones(2 ** 22)  # 16 MiB
+held = resident()
+del x
+print((held - resident()) / 2 ** 20)
+"""
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm") or not hasattr(os, "confstr")
+                    or "CS_GNU_LIBC_VERSION" not in os.confstr_names, reason="glibc on Linux only")
+def test_large_allocations_go_back_to_the_system_when_freed():
+    out = subprocess.run([sys.executable, "-c", FREED], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "True"
+    assert float(out[1]) > 15  # the 16 MiB tensor's memory, given back when it was freed
 
 
 @pytest.fixture(scope="module")
