@@ -1,6 +1,6 @@
 """int8 against float32 and the published implementation, end to end on one frame.
 
-    .venv/bin/python benchmarks/int8.py --model wasr_resnet101_imu --weights W --published PATH \\
+    .venv/bin/python benchmarks/int8.py --model wasr_resnet101_imu --weights W [--published PATH] \\
         [--quantized X.xml ...] [--size 512x384] [--repeats 3]
 
 Every variant runs the same weights ``W`` (this project's safetensors; the published model
@@ -13,12 +13,14 @@ the RGB frame to the class of every pixel at the frame's size:
   ``predict.py`` does;
 - ``wasr <backend>``: ``wasr.Detector.detect`` (pre-processing, the network, upsampling,
   argmax and this project's post-processing) with ``torch``, ``openvino`` (float32) and
-  ``openvino-int8`` from each ``--quantized`` file (else quantized here on generated scenes).
+  ``openvino-int8`` quantized here on generated scenes, and from each ``--quantized`` file.
 
 After a warm-up the variants run in turn, ``--repeats`` rounds on one scene, so that a load
 from other processes falls on all alike; the table has each one's median seconds per frame,
-its speed-up over the published implementation, and the share of pixels whose class agrees
-with the published float32 one on 4 scenes (seed 0; the first two are what ``auto`` scores).
+its speed-up over the reference, and the share of pixels whose class agrees with the
+reference's on 4 scenes (seed 0; the first two are what ``auto`` scores).  The reference is
+the published implementation, or without ``--published`` (the published code has no
+ResNet-18 models) this project's float32 PyTorch.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="wasr_resnet101_imu")
     parser.add_argument("--weights", type=Path, required=True)
-    parser.add_argument("--published", type=Path, required=True)
+    parser.add_argument("--published", type=Path)
     parser.add_argument("--quantized", type=Path, nargs="*", default=[])
     parser.add_argument("--size", default="512x384")
     parser.add_argument("--repeats", type=int, default=3)
@@ -75,17 +77,18 @@ def main() -> None:
     from wasr import Detector
     from wasr.data.synthetic import generate_scenes
 
-    runs = {"published": published_runner(args.model, args.weights, args.published, size)}
+    runs = {"published": published_runner(args.model, args.weights, args.published, size)} if args.published else {}
     for backend in ("torch", "openvino"):
         detector = Detector(args.model, args.weights, backend=backend, size=size)
         runs[f"wasr {backend}"] = lambda image, horizon, d=detector: d.detect(image, imu_mask=horizon).labels
-    for xml in args.quantized or [None]:
+    for xml in [None, *args.quantized]:
         detector = Detector(args.model, args.weights, backend="openvino-int8", size=size, quantized=xml)
         runs[f"wasr openvino-int8 {xml.name if xml else '(generated calibration)'}"] = \
             lambda image, horizon, d=detector: d.detect(image, imu_mask=horizon).labels
 
     scenes = list(generate_scenes(0, 4, size))
-    reference = [runs["published"](s.image, s.horizon) for s in scenes]
+    first = next(iter(runs))
+    reference = [runs[first](s.image, s.horizon) for s in scenes]
     agreement = {v: np.mean([(run(s.image, s.horizon) == r).mean() for s, r in zip(scenes, reference)])
                  for v, run in runs.items()}  # also the warm-up
     times = {v: [] for v in runs}
@@ -94,9 +97,9 @@ def main() -> None:
             start = time.perf_counter()
             run(scenes[0].image, scenes[0].horizon)
             times[v].append(time.perf_counter() - start)
-    base = statistics.median(times["published"])
+    base = statistics.median(times[first])
     print(f"{args.model} at {size[0]}x{size[1]}, median of {args.repeats}, interleaved\n")
-    print("| variant | s/frame | frames/s | speed-up vs published | argmax vs published fp32 |\n|---|---|---|---|---|")
+    print(f"| variant | s/frame | frames/s | speed-up vs {first} | argmax vs {first} |\n|---|---|---|---|---|")
     for v, t in times.items():
         m = statistics.median(t)
         print(f"| {v} | {m:.3f} | {1 / m:.2f} | {base / m:.2f}x | {agreement[v]:.2%} |")
