@@ -85,11 +85,12 @@ def black_frames(count=4):
 @pytest.mark.parametrize("broken", [False, True])
 def test_auto_takes_int8_only_when_it_agrees(weights, monkeypatch, broken):
     """Float32 PyTorch made slow, so int8 is timed first and checked: auto takes it when it agrees (here
-    with a lenient threshold of 97%), and float32 when its calibration on black frames breaks it."""
+    with a lenient threshold of 97%), and float32 when its calibration on black frames costs it the
+    agreement asked (99.9% here: with the classifier head float32 such an int8 network still agrees
+    about 99.6%)."""
     from wasr.inference import detector
 
-    if not broken:
-        monkeypatch.setattr(detector, "AGREEMENT_NEEDED", 0.97)
+    monkeypatch.setattr(detector, "AGREEMENT_NEEDED", 0.999 if broken else 0.97)
     float32 = backends.TorchBackend.__call__
     monkeypatch.setattr(backends.TorchBackend, "__call__", lambda self, x, imu: (time.sleep(0.5), float32(self, x, imu))[1])
     monkeypatch.setattr(backends, "available_backends", lambda device, temporal=False: ("torch", "openvino-int8"))
@@ -98,7 +99,7 @@ def test_auto_takes_int8_only_when_it_agrees(weights, monkeypatch, broken):
     int8 = next(t for t in auto.trials if t.backend == "openvino-int8")
     assert auto.trials[0] is int8 and int8.agreement is not None
     if broken:
-        assert int8.agreement < 0.995 and auto.backend == "torch" and auto.agreement == 1.0
+        assert int8.agreement < 0.999 and auto.backend == "torch" and auto.agreement == 1.0
     else:
         assert int8.agreement >= 0.97 and auto.backend == "openvino-int8" and auto.agreement == int8.agreement
 
