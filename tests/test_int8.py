@@ -15,7 +15,7 @@ from wasr.files import sha256
 from wasr.imageio import write_image
 from wasr.inference import backends
 from wasr.inference.detector import Detector
-from wasr.inference.quantize import CalibrationFrame, float_convolutions, generated_calibration
+from wasr.inference.quantize import CalibrationFrame, float_convolutions, generated_calibration, quantize_network
 
 pytest.importorskip("nncf")
 pytest.importorskip("openvino")
@@ -75,6 +75,21 @@ def test_min_agreement_puts_layers_back_to_float_until_int8_agrees(weights):
     assert len(float_convolutions(detector._int8_model)) > len(float_convolutions(plain._int8_model))
     with pytest.raises(InputError, match="min_agreement 1.5"):
         Detector("wasr_resnet18_imu", None, backend="openvino-int8", size=SIZE, min_agreement=1.5)
+
+
+def test_min_agreement_not_reached_is_an_error(weights, monkeypatch):
+    """Where NNCF's accuracy control gives up short of the agreement asked (here: it returns the plain
+    int8 network), quantizing is refused with the agreement reached, not written as if it were met."""
+    import nncf
+
+    monkeypatch.setattr(nncf, "quantize_with_accuracy_control",
+                        lambda model, calibration, *args, **settings: nncf.quantize(
+                            model, calibration, **{k: settings[k] for k in ("subset_size", "preset", "ignored_scope")}))
+    detector = Detector("wasr_resnet18_imu", weights, backend="openvino", size=SIZE)
+    inputs = [backends.feeds(detector.prepare(f.image), detector.prepare_imu(f.horizon))
+              for f in generated_calibration(SIZE, count=2)]
+    with pytest.raises(InputError, match=r"agrees only \d+\.\d\d% .* below the 100\.00% asked"):
+        quantize_network(detector._openvino(), inputs, min_agreement=1.0)
 
 
 def black_frames(count=4):

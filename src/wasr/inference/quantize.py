@@ -137,11 +137,16 @@ def quantize_network(model, inputs: list[list[np.ndarray]], min_agreement: float
         per_frame = [float((compiled(feeds)[0].argmax(1) == labels).mean()) for feeds, labels in data]
         return float(np.mean(per_frame)), per_frame
 
-    return nncf.quantize_with_accuracy_control(
+    quantized = nncf.quantize_with_accuracy_control(
         model, nncf.Dataset(inputs), nncf.Dataset(items, lambda item: item[0]), agreement,
         max_drop=1.0 - min_agreement, drop_type=nncf.DropType.ABSOLUTE, **settings,
         advanced_accuracy_restorer_parameters=AdvancedAccuracyRestorerParameters(
             ranking_subset_size=min(8, len(inputs))))
+    reached = agreement(_compiled(quantized), items)[0]
+    if reached < min_agreement:  # NNCF gives up with a warning and returns what it has
+        raise InputError(f"int8 agrees only {reached:.2%} with float32 on the calibration frames after putting "
+                         f"layers back to float32, below the {min_agreement:.2%} asked; ask less, or run float32")
+    return quantized
 
 
 def _compiled(model):
