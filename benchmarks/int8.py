@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -44,7 +43,7 @@ def published_runner(name: str, weights: Path, source: Path, size):
 
     from wasr.models import get_config, read_state_dict
 
-    sys.path.insert(0, published_package(source, Path(tempfile.mkdtemp())))
+    sys.path.insert(0, published_package(source))
     from published_wasr.models import get_model
 
     net = get_model(name, num_classes=3, pretrained=False).eval()

@@ -30,8 +30,10 @@ losses side by side (a learning rate of 1e-4, so that the weights move in 50 ste
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -49,11 +51,13 @@ def native_bf16() -> bool:
     return cpu_precision() == "bf16-mixed"
 
 
-def published_package(source: Path, folder: Path) -> str:
+def published_package(source: Path) -> str:
     """Copy the published ``wasr`` modules from ``source`` (a clone or a bare git folder)
-    into ``folder/published_wasr``; the ImageNet/COCO downloads are switched off (the
-    weights are copied in from ours) and PyTorch Lightning, which only its callbacks use,
-    is stubbed when absent."""
+    into ``published_wasr`` in a temporary folder (removed when the process exits) and return
+    that folder; the ImageNet/COCO downloads are switched off (the weights are copied in from
+    ours) and PyTorch Lightning, which only its callbacks use, is stubbed when absent."""
+    folder = Path(tempfile.mkdtemp(prefix="published-wasr-"))
+    atexit.register(shutil.rmtree, folder, True)
     package = folder / "published_wasr"
     package.mkdir()
     (package / "__init__.py").write_text("")
@@ -97,7 +101,7 @@ def make_step(name: str, variant: str, published: Path | None, lr: float, bf16: 
     model = build_model(name).train()
     options = set() if variant in ("plain", "published") else set(variant.split(","))
     if variant == "published":
-        sys.path.insert(0, published_package(published, Path(tempfile.mkdtemp())))
+        sys.path.insert(0, published_package(published))
         from published_wasr.loss import focal_loss, water_obstacle_separation_loss
         from published_wasr.models import get_model
 
