@@ -213,3 +213,28 @@ def test_quantize_cli_errors(weights, tmp_path):
         result = wasr_cli("quantize", "--weights", weights, "--size", "64x48", *args)
         assert result.returncode == 2 and message in result.stderr, (args, result.stderr)
     assert not (tmp_path / "q.xml").exists()
+
+
+def test_quantize_cli_warns_when_the_asked_agreement_holds_on_the_calibration_frames_only(monkeypatch, tmp_path):
+    """--min-agreement is reached on the calibration frames; where the recorded agreement (other frames) is
+    below it, `wasr quantize` says so instead of printing the lower figure alone."""
+    from typer.testing import CliRunner
+
+    from wasr.cli import app
+    from wasr.inference import detector
+
+    class Quantized:
+        def __init__(self, *args, min_agreement=None, **kwargs):
+            self.min_agreement = min_agreement
+
+        def save_quantized(self, xml):
+            return xml, {"agreement": 0.9966, "latency_s": {"openvino-int8": 0.1}}
+
+    monkeypatch.setattr(detector, "Detector", Quantized)
+    args = ["quantize", "--random-weights", "--model", "wasr_resnet18_imu", "--size", "64x48", "--count", "1"]
+    result = CliRunner().invoke(app, args + ["--out", str(tmp_path / "a.xml"), "--min-agreement", "0.999"])
+    assert result.exit_code == 0, result.output
+    assert "argmax agreement with float32 99.66% (on 2 generated scenes)" in result.output
+    assert "the 99.90% asked was reached on the calibration frames only" in result.output
+    met = CliRunner().invoke(app, args + ["--out", str(tmp_path / "b.xml"), "--min-agreement", "0.99"])
+    assert met.exit_code == 0 and "asked was reached" not in met.output, met.output

@@ -603,7 +603,7 @@ def quantize(
 ) -> None:
     """Quantize a model to int8 (OpenVINO IR) for the openvino-int8 backend, and record its calibration
     frames, agreement with float32 and latency beside it (a .json)."""
-    from .inference.detector import AGREEMENT_NEEDED, Detector
+    from .inference.detector import AGREEMENT_FRAMES, AGREEMENT_NEEDED, Detector
     from .inference.quantize import calibration_frames, generated_calibration, quantized_paths
     from .models import get_config
 
@@ -623,8 +623,12 @@ def quantize(
     xml, record = detector.save_quantized(xml)
     latency = record["latency_s"]
     typer.echo(f"wrote {xml} (+ .bin, .json): {name} at {working[0]}x{working[1]}, calibrated on {len(calibration)} "
-               f"frames; argmax agreement with float32 {record['agreement']:.2%}; "
-               + ", ".join(f"{b} {s * 1000:.0f} ms" for b, s in latency.items()))
+               f"frames; argmax agreement with float32 {record['agreement']:.2%} (on {AGREEMENT_FRAMES} generated "
+               "scenes); " + ", ".join(f"{b} {s * 1000:.0f} ms" for b, s in latency.items()))
+    if min_agreement is not None and record["agreement"] < min_agreement:
+        typer.secho(f"warning: the {min_agreement:.2%} asked was reached on the calibration frames only; on the "
+                    f"generated scenes int8 agrees {record['agreement']:.2%} (calibrate on more frames like yours)",
+                    fg=typer.colors.YELLOW, err=True)
     if record["agreement"] < AGREEMENT_NEEDED:
         typer.secho(f"warning: agreement below {AGREEMENT_NEEDED:.1%}: backend auto would not choose it",
                     fg=typer.colors.YELLOW, err=True)
