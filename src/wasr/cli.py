@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from enum import Enum
 from pathlib import Path
 from typing import Optional
@@ -96,20 +95,6 @@ def parse_size(text: str) -> tuple[int, int]:
     if width <= 0 or height <= 0:
         raise InputError(f"--size {text!r}: give the size as WIDTHxHEIGHT of positive whole numbers, e.g. 512x384")
     return width, height
-
-
-_IMPORTED = time.perf_counter()
-
-
-def process_age() -> float:
-    """Seconds since this process started (Linux: from /proc; elsewhere since this module was imported)."""
-    import os
-
-    try:
-        ticks = int(open("/proc/self/stat").read().rpartition(")")[2].split()[19])
-        return float(open("/proc/uptime").read().split()[0]) - ticks / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return time.perf_counter() - _IMPORTED
 
 
 def _fail(error: Exception) -> None:
@@ -384,19 +369,28 @@ def evaluate(
     typer.echo(f"wrote {paths['summary']}, " + ", ".join(p.name for key, p in paths.items() if key != "summary"))
 
 
+SRC, MOD, HOR, OUT, BAG, RUN = "Source", "Model", "Horizon and geometry", "Outputs", "ROS 2 bags", "Run"
+
+
 @app.command()
 def predict(
     source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, a camera (0, "
                                  "/dev/video0), a stream URL (rtsp://, http://), a ROS 2 bag (.mcap, .db3), or a "
                                  "MODS folder"),
-    out: Path = typer.Option(..., "--out", "-o", help="output folder; its tree mirrors SOURCE"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder; its tree mirrors SOURCE", rich_help_panel=OUT),
     weights: Optional[str] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors), or "
-                                          "'published' (the card's released weights, with --model)"),
-    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
-    random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)"),
-    palette: MaskColours = typer.Option(MaskColours.lars, help="mask colours, or labels (class ids)"),
-    overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)"),
-    imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)"),
+                                          "'published' (the card's released weights, with --model)",
+                                          rich_help_panel=MOD),
+    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)",
+                                        rich_help_panel=MOD),
+    random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)",
+                                        rich_help_panel=MOD),
+    palette: MaskColours = typer.Option(MaskColours.lars, help="mask colours, or labels (class ids)",
+                                        rich_help_panel=OUT),
+    overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)",
+                                 rich_help_panel=OUT),
+    imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)",
+                                           rich_help_panel=HOR),
     calib: Optional[Path] = CALIB,
     imu_log: Optional[Path] = IMU_LOG,
     mods_json: Optional[Path] = MODS_JSON,
@@ -412,30 +406,38 @@ def predict(
     offsets: OffsetSource = OFFSETS,
     camera_height: Optional[float] = typer.Option(None, help="the camera's height above the water (m): with the "
                                                   "angles and --calib, obstacles in detections.jsonl get range_m, "
-                                                  "bearing_deg, range_error_m, the water edge edge_distance_m"),
+                                                  "bearing_deg, range_error_m, the water edge edge_distance_m",
+                                                  rich_help_panel=HOR),
     source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
-                                               "SOURCE is a MODS folder; write what `wasr evaluate` reads"),
-    masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)"),
-    stride: int = typer.Option(1, min=1, help="keep every N-th frame of the source"),
+                                               "SOURCE is a MODS folder; write what `wasr evaluate` reads",
+                                               rich_help_panel=SRC),
+    masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)",
+                               rich_help_panel=OUT),
+    stride: int = typer.Option(1, min=1, help="keep every N-th frame of the source", rich_help_panel=SRC),
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (a live source runs "
-                                             "until Ctrl-C otherwise)"),
-    device: Device = typer.Option(Device.auto, help="where the network runs (auto: cuda when there is one)"),
-    image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic"),
+                                             "until Ctrl-C otherwise)", rich_help_panel=SRC),
+    device: Device = typer.Option(Device.auto, help="where the network runs (auto: cuda when there is one)",
+                                  rich_help_panel=MOD),
+    image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic",
+                                              rich_help_panel=BAG),
     imu_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Imu topic (horizons from its "
-                                            "orientation at each image's stamp)"),
-    camera_info_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/CameraInfo topic (or --calib)"),
+                                            "orientation at each image's stamp)", rich_help_panel=BAG),
+    camera_info_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/CameraInfo topic (or --calib)",
+                                                    rich_help_panel=BAG),
     imu_rotation: str = typer.Option("0,0,0,1", help="bag: quaternion x,y,z,w of the IMU frame in the camera's "
                                      "body frame (x forward, y left, z up); identity: the IMU's axes are the "
-                                     "camera's"),
+                                     "camera's", rich_help_panel=BAG),
     backend: Backend = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is "
-                                    "float32 PyTorch), measured once per machine and model and cached"),
-    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)"),
+                                    "float32 PyTorch), measured once per machine and model and cached",
+                                    rich_help_panel=MOD),
+    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)",
+                                       rich_help_panel=MOD),
     quantized: Optional[Path] = typer.Option(None, help="an int8 model `wasr quantize` wrote (its .xml), run by "
-                                             "openvino-int8 (--backend auto or openvino-int8)"),
+                                             "openvino-int8 (--backend auto or openvino-int8)", rich_help_panel=MOD),
     overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
-                                   "--out (only files wasr wrote are removed)"),
+                                   "--out (only files wasr wrote are removed)", rich_help_panel=RUN),
     max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
-                                             "(default 64,000,000)"),
+                                             "(default 64,000,000)", rich_help_panel=RUN),
 ) -> None:
     """Segment frames and write masks, overlays and detections (detections.jsonl).
 
@@ -444,124 +446,36 @@ def predict(
     """
     from rich.progress import Progress
 
-    from .data.frames import open_frames, read_frame_times, source_kind
     from .inference.detector import Detector
-    from .inference.horizons import HorizonSource, require_horizons
-    from .inference.predict import predict as run_predict
-    from .inference.predict_bag import open_bag
+    from .inference.predict import predict as run_predict, prepare
+    from .inference.runs import process_age
+    from .inference.spec import PredictSpec
     from .models import get_config
-    from . import imageio
+    from .models.resolve import model_to_run
 
-    imageio.MAX_PIXELS = max_pixels or imageio.MAX_PIXELS  # every reader of frames and masks obeys it
-    name = _model_to_run(weights, model, random_weights)
-    working_size = parse_size(size) if size else None
-    angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
-                     pitch_offset, offsets)
-    if camera_height is not None and source_layout == SourceLayout.mods:
-        raise InputError("--camera-height puts metres in detections.jsonl; --source-layout mods writes only the "
-                         "masks `wasr evaluate` reads")
-    if source_layout == SourceLayout.mods and (imu_dir or angles.ways or frame_times):
-        raise InputError("--source-layout mods takes each frame's horizon mask from the MODS folder's imus/; "
-                         "--imu-dir, --imu-log, --mods-json, --roll/--pitch and --frame-times are for other sources")
-    bag = _bag_options(source, image_topic, imu_topic, camera_info_topic, calib, imu_rotation, imu_dir, angles,
-                       camera_height, frame_times)
-    horizons = None if bag else HorizonSource.from_options(imu_dir, calib, angles, frame_times, source, camera_height)
-    times = read_frame_times(frame_times) if frame_times else None
-    frames = source
-    if bag:
-        open_bag(get_config(name), source, bag)  # topics checked before the model is built
-    elif source_layout == SourceLayout.tree:  # a MODS folder brings its horizon masks
-        require_horizons(get_config(name), horizons, video=source_kind(source) != "images")
-        frames = open_frames(source, times, stride, max_frames,  # a camera or stream that fails, before the model
-                             exclude=(out, imu_dir))
-    detector = Detector(name, str(weights) if weights else None, backend=backend.value, device=device.value,
-                        size=working_size, quantized=quantized)
+    name = model_to_run(weights, model, random_weights)
+    spec = PredictSpec.from_options(
+        source, out, imu_dir=imu_dir, calib=calib, camera_height=camera_height, frame_times=frame_times,
+        angles=_angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
+                       pitch_offset, offsets), image_topic=image_topic, imu_topic=imu_topic,
+        camera_info_topic=camera_info_topic, imu_rotation=imu_rotation, stride=stride, max_frames=max_frames,
+        palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
+        max_pixels=max_pixels)
+    opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
+    detector = Detector(name, weights, backend=backend.value, device=device.value,
+                        size=parse_size(size) if size else None, quantized=quantized)
     if detector.trials:
         cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
         typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
-    live = getattr(frames, "live", False)
     with Progress(transient=True) as bar:
-        task = bar.add_task(f"predicting ({detector.backend})" + (", Ctrl-C stops" if live else ""), total=None)
-        run = run_predict(detector, frames, out, palette.value, overlay, horizons, times, source_layout.value, masks,
-                          overwrite, progress=lambda done, total: bar.update(task, completed=done, total=total or None),
-                          stride=stride, max_frames=max_frames, bag=bag)
-    now = time.perf_counter()
-    typer.echo(f"wrote {run.written} frames to {out} (backend {detector.backend})"
-               + (f", skipped {run.skipped} already done" if run.skipped else ""))
-    rate = f"{run.frames_per_s:.2f} frames/s" if run.frames_per_s else "no frame predicted"
-    startup = f"start-up {process_age() - (now - run.first_out):.2f} s (to the first frame out), " if run.first_out else ""
-    typer.echo(f"{startup}{rate}, wall {process_age():.2f} s")
-    for problem in run.failed:
-        typer.secho(f"failed: {problem}", fg=typer.colors.YELLOW, err=True)
-    if run.interrupted and not live:
-        kind = "bag" if bag else "video" if source_layout == SourceLayout.tree and source_kind(source) == "video" else ""
-        rerun = f"a rerun redoes the {kind} whole" if kind else "a rerun continues with the frames not done"
-        typer.secho(f"interrupted: the outputs hold the {run.written} frames this run did; {rerun}",
-                    fg=typer.colors.YELLOW, err=True)
-        raise typer.Exit(code=130)
-    if run.failed:
-        raise typer.Exit(code=1)
-
-
-def _bag_options(source, image_topic, imu_topic, camera_info_topic, calib, imu_rotation, imu_dir, angles,
-                 camera_height=None, frame_times=None):
-    """A bag's topics and camera-IMU rotation (None when SOURCE is no bag); options for other sources refused."""
-    from .data.ros_messages import rotation_matrix
-    from .data.rosbag import is_bag
-    from .geometry.imu import Offsets
-    from .inference.predict_bag import BagOptions
-
-    if not is_bag(source):
-        given = [f"--{n}" for n, v in (("image-topic", image_topic), ("imu-topic", imu_topic),
-                                        ("camera-info-topic", camera_info_topic)) if v is not None]
-        if given:
-            raise InputError(f"{', '.join(given)}: for ROS 2 bags (.mcap, .db3); {source} is not one")
-        return None
-    if imu_dir or angles.imu_log or angles.mods_json or angles.roll is not None or angles.pitch is not None:
-        raise InputError(f"{source}: a bag's horizons come from --imu-topic; --imu-dir, --imu-log, --mods-json, "
-                         "--roll and --pitch are for images and videos")
-    why = {"--frame-times": "its images carry their stamps", "--imu-units": "its IMU topic gives orientations "
-           "(quaternions), not angles in a unit", "--offsets": "that is for --mods-json; give the camera's mounting "
-           "angles with --roll-offset/--pitch-offset"}
-    given = [n for n, v in (("--frame-times", frame_times is not None), ("--imu-units", angles.units != "deg"),
-                            ("--offsets", angles.offsets != "none")) if v]
-    if given:
-        raise InputError(f"{source}: " + "; ".join(f"{n} does not apply to a bag: {why[n]}" for n in given))
-    if angles.clock_offset and imu_topic is None:
-        raise InputError(f"--clock-offset {angles.clock_offset:g}: shifts the image stamps to the IMU's clock; "
-                         "give --imu-topic")
-    try:
-        mount = tuple(float(v) for v in imu_rotation.split(","))
-    except ValueError:
-        mount = ()
-    if len(mount) != 4:
-        raise InputError(f"--imu-rotation {imu_rotation!r}: give a quaternion x,y,z,w, e.g. 0,0,0,1")
-    try:
-        rotation_matrix(mount)
-    except InputError as e:
-        raise InputError(f"--imu-rotation {imu_rotation!r}: {e}") from None
-    return BagOptions(image_topic, imu_topic, camera_info_topic, calib, mount,
-                      Offsets(angles.roll_offset, angles.pitch_offset), angles.max_gap, camera_height,
-                      angles.clock_offset)
-
-
-def _model_to_run(weights: Path | None, model: str | None, random_weights: bool) -> str:
-    """The model `wasr predict` runs: --model, or the one the weights hold; random weights only when asked."""
-    from .models.registry import recorded_architecture
-
-    if weights is None and not random_weights:
-        raise InputError("give --weights (a checkpoint); random weights are never what a prediction needs "
-                         "(--random-weights --model NAME runs them anyway, to try the pipeline)")
-    if weights is not None and random_weights:
-        raise InputError("give --weights or --random-weights, not both")
-    if random_weights and model is None:
-        raise InputError("--random-weights needs --model NAME")
-    found = model or recorded_architecture(weights)  # a safetensors header is read without PyTorch
-    if found:
-        return found
-    from .models.building import model_of
-
-    return model_of(weights)
+        task = bar.add_task(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else ""), total=None)
+        run = run_predict(detector, spec, lambda done, total: bar.update(task, completed=done, total=total), opened)
+    lines, problems, code = run.summary(out, detector.backend, process_age(), opened.resume)
+    typer.echo("\n".join(lines))
+    for problem in problems:
+        typer.secho(problem, fg=typer.colors.YELLOW, err=True)
+    if code:
+        raise typer.Exit(code=code)
 
 
 @app.command()
@@ -607,7 +521,9 @@ def quantize(
     from .inference.quantize import calibration_frames, generated_calibration, quantized_paths
     from .models import get_config
 
-    name = _model_to_run(weights, model, random_weights)
+    from .models.resolve import model_to_run
+
+    name = model_to_run(weights, model, random_weights)
     xml = quantized_paths(out, name)[0]  # a bad name is refused before the (slow) work
     if not overwrite and (there := [p.name for p in quantized_paths(xml, name) if p.exists()]):
         raise InputError(f"{xml}: a quantized model is already there ({', '.join(there)}); give --overwrite to "

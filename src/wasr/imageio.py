@@ -9,6 +9,8 @@ interrupted run never leaves a half-written image.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +28,26 @@ class ImageError(InputError):
     """A file that is not a readable image or mask."""
 
 
+_LIMIT: ContextVar[int | None] = ContextVar("max_pixels", default=None)
+
+
+@contextmanager
+def pixel_limit(max_pixels: int | None):
+    """Within it, reads refuse images of more than ``max_pixels`` pixels (None: :data:`MAX_PIXELS`)."""
+    token = _LIMIT.set(max_pixels)
+    try:
+        yield
+    finally:
+        _LIMIT.reset(token)
+
+
 def check_pixels(width: int, height: int, source) -> None:
-    """Refuse a ``width`` x ``height`` image of ``source`` with more than :data:`MAX_PIXELS` pixels."""
-    if width * height > MAX_PIXELS:
+    """Refuse a ``width`` x ``height`` image of ``source`` with more than the limit's pixels (:func:`pixel_limit`,
+    else :data:`MAX_PIXELS`)."""
+    limit = _LIMIT.get() or MAX_PIXELS
+    if width * height > limit:
         raise ImageError(f"{source}: {width}x{height} pixels ({width * height / 1e6:g} megapixels) is over the "
-                         f"limit of {MAX_PIXELS / 1e6:g} megapixels; to read it, raise the limit (wasr predict "
+                         f"limit of {limit / 1e6:g} megapixels; to read it, raise the limit (wasr predict "
                          "--max-pixels, or wasr.imageio.MAX_PIXELS)")
 
 

@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import csv
 import glob as globbing
+import math
 import os
 import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
 from urllib.parse import urlparse
 
@@ -36,21 +38,84 @@ STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 _CAMERA = re.compile(r"(\d+)|/dev/video(\d+)")
 
 
-@dataclass
+@dataclass(frozen=True)
+class Selection:
+    """Which frames of a source a run keeps: every ``stride``-th, up to ``max_frames`` (None: all).
+    The one rule for every source; refused on construction when either is below 1."""
+
+    stride: int = 1
+    max_frames: int | None = None
+
+    def __post_init__(self):
+        if self.stride < 1 or (self.max_frames is not None and self.max_frames < 1):
+            raise InputError(f"stride {self.stride}, max frames {self.max_frames}: both must be 1 or more")
+
+    def keeps(self, index: int) -> bool:
+        """Is the source's ``index``-th frame one of the stride's?"""
+        return index % self.stride == 0
+
+    def apply(self, items) -> Iterator:
+        """The kept ones of an iterable in the source's order (an iterable, so that a long one is never listed)."""
+        return islice(items, 0, None if self.max_frames is None else self.max_frames * self.stride, self.stride)
+
+    def count(self, total: int) -> int:
+        """How many of ``total`` frames are kept."""
+        return min(math.ceil(total / self.stride), self.max_frames or math.inf)
+
+    def settings(self) -> dict:
+        """What of it changes a run's outputs (only what differs from every frame)."""
+        return ({"stride": self.stride} if self.stride != 1 else {}) | (
+            {"max_frames": self.max_frames} if self.max_frames is not None else {})
+
+
 class Frame:
-    """One RGB frame (H, W, 3, uint8), its output name stem, index in its source and time (or None).
+    """One RGB frame (H, W, 3, uint8, :attr:`image`), its output name stem, index in its source and time (or None).
 
     ``sequence``: the run of consecutive frames it belongs to (a video's or stream's name, an
-    image's folder below the source's root; "" for images at the root); ``live``: read
-    from a camera or a stream.
+    image's folder below the source's root; "" for images at the root), where a temporal model's
+    memory starts afresh; ``live``: read from a camera or a stream.  A frame read from files is
+    lazy: ``read`` decodes its image and ``read_inputs`` (given the frame) what the model takes
+    beside it (:attr:`inputs`: a horizon mask, or angles with the camera), both on first use, so
+    that a resumed run skips a done frame without decoding it.  ``files``: the input files it is
+    read from (what a resumed run compares); ``path``: its per-frame outputs' path below ``--out``
+    without suffix; ``record``: the fields naming it in detections.jsonl; ``where``: how an error names
+    it when the error itself does not (a video's frame: the video and the index).
     """
 
-    name: str
-    index: int
-    time: float | None
-    image: np.ndarray
-    sequence: str = ""
-    live: bool = False
+    def __init__(self, name: str, index: int, time: float | None, image: np.ndarray | None = None,
+                 sequence: str = "", live: bool = False, *, read=None, read_inputs=None, files=(),
+                 path: str | None = None, record: dict | None = None, where: str | None = None):
+        self.name, self.index, self.time, self.sequence, self.live = name, index, time, sequence, live
+        self._image, self._read, self._inputs, self._read_inputs = image, read, None, read_inputs
+        self.files, self.path, self.where = tuple(files), path or name, where
+        self.record = record if record is not None else (
+            {"frame": name, "index": index, "time": time} | ({"sequence": sequence} if sequence else {}))
+
+    def with_inputs(self, read_inputs, files=()) -> Frame:
+        """This frame, with what the model takes beside its image read by ``read_inputs(frame)`` (from
+        ``files`` besides its own, e.g. its horizon mask)."""
+        self._read_inputs, self.files = read_inputs, self.files + tuple(files)
+        return self
+
+    @property
+    def image(self) -> np.ndarray:
+        if self._image is None:
+            self._image = self._read()
+        return self._image
+
+    @property
+    def inputs(self) -> dict:
+        """The keyword arguments of :meth:`~wasr.inference.Detector.detect` beside the image."""
+        if self._inputs is None:
+            self._inputs = self._read_inputs(self) if self._read_inputs else {}
+        return self._inputs
+
+    def stamp(self) -> list[int] | None:
+        """Size and modification time (ns) of each of its input files; None when one is missing."""
+        try:
+            return [v for p in self.files for v in (p.stat().st_size, p.stat().st_mtime_ns)]
+        except OSError:
+            return None
 
 
 def frame_key(name: str) -> str:
@@ -149,11 +214,10 @@ class Capture:
                  max_frames: int | None = None, timeout_s: float = 10.0):
         import cv2
 
-        if stride < 1 or (max_frames is not None and max_frames < 1):
-            raise InputError(f"stride {stride}, max frames {max_frames}: both must be 1 or more")
+        self.selection = Selection(stride, max_frames)
         self.source, self.kind = str(source), source_kind(source)
         self.name, self.live = sequence_name(source), self.kind in ("camera", "stream")
-        self.frame_times, self.stride, self.max_frames = frame_times or {}, stride, max_frames
+        self.frame_times = frame_times or {}
         self.ended = False
         timeouts = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, round(timeout_s * 1000),
                     cv2.CAP_PROP_READ_TIMEOUT_MSEC, round(timeout_s * 1000)]
@@ -194,8 +258,8 @@ class Capture:
             raise RuntimeError(f"{self.source}: a capture is read once")
         try:
             index = kept = 0
-            while self.max_frames is None or kept < self.max_frames:
-                if index % self.stride:
+            while self.selection.max_frames is None or kept < self.selection.max_frames:
+                if not self.selection.keeps(index):
                     if not capture.grab():
                         self.ended = True
                         break
@@ -208,7 +272,9 @@ class Capture:
                 name = f"{index:05d}"
                 when = (time.time() if self.live else frame_time(name, self.frame_times) if self.frame_times
                         else index / self.fps if self.fps else None)
-                yield Frame(name, index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.name, self.live)
+                yield Frame(name, index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.name, self.live,
+                            path=f"{self.name}/{name}", where=f"{self.source}, frame {index}",
+                            record={"frame": name, "index": index, "time": when, "sequence": self.name})
                 index, kept = index + 1, kept + 1
         finally:
             capture.release()
@@ -281,8 +347,7 @@ class ImageFiles:
 
     def __init__(self, source, frame_times: dict[str, float] | None = None, stride: int = 1,
                  max_frames: int | None = None, exclude=()):
-        if stride < 1 or (max_frames is not None and max_frames < 1):
-            raise InputError(f"stride {stride}, max frames {max_frames}: both must be 1 or more")
+        self.selection = Selection(stride, max_frames)
         path = Path(source)
         if path.is_dir():
             files = _walk(path, _Skipped(path, exclude))  # a folder: a sequence
@@ -298,10 +363,10 @@ class ImageFiles:
             if not files:
                 raise FileNotFoundError(f"{source}: no such image, folder or matching files")
             self.root = Path(os.path.commonpath([str(f.parent) for f in files]))
-        self.files = files[::stride][:max_frames]
-        self.indices = list(range(0, len(files), stride))[:max_frames]
+        self.files = list(self.selection.apply(files))
+        self.indices = list(self.selection.apply(range(len(files))))
         self.names = [file.relative_to(self.root).with_suffix("").as_posix() for file in self.files]
-        self.source, self.frame_times, self.stride, self.max_frames = str(source), frame_times or {}, stride, max_frames
+        self.source, self.frame_times = str(source), frame_times or {}
         if missing := [n for n in self.names if frame_times and n not in frame_times]:  # checked before any work
             raise InputError(f"{source}: the frame-times file has no row for {len(missing)} of the {len(self.names)} "
                              f"frames (first: {', '.join(missing[:3])}); name each frame by its path below the "
@@ -314,8 +379,8 @@ class ImageFiles:
         """The ``position``-th kept image as a frame (its index counts every image of the source)."""
         file, name = self.files[position], self.names[position]
         folder = Path(name).parent.as_posix()
-        return Frame(name, self.indices[position], frame_time(name, self.frame_times), read_image(file),
-                     "" if folder == "." else folder)
+        return Frame(name, self.indices[position], frame_time(name, self.frame_times),
+                     sequence="" if folder == "." else folder, read=lambda: read_image(file), files=(file,))
 
     def __iter__(self) -> Iterator[Frame]:
         for position in range(len(self)):

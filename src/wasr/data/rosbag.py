@@ -232,8 +232,12 @@ class BagWriter:
         self._writer.write_message(topic, self._schemas[msgtype], message, log_time=stamp, publish_time=stamp)
 
     def __exit__(self, kind, error, traceback) -> None:
+        self.close(keep=kind is None)
+
+    def close(self, keep: bool = True) -> None:
+        """Finish the file and rename it into place (``keep``), or drop it."""
         try:
-            if kind is None:
+            if keep:
                 self._writer.finish()
                 self._file.close()
                 os.replace(self._temporary, self.path)

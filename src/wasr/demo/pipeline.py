@@ -122,10 +122,11 @@ def _predict_and_score(detector, mods: Path, out: Path, name: str, workers: int)
     from ..evaluation.options import ModsOptions
     from ..evaluation.protocol import evaluate
     from ..evaluation.report import write_report
-    from ..inference.predict import predict_mods
+    from ..inference.predict import predict
+    from ..inference.spec import PredictSpec
 
     predictions = out / "predictions" / name
-    run = predict_mods(detector, mods, predictions)
+    run = predict(detector, PredictSpec(mods, predictions, layout="mods"))
     if run.failed:
         raise RuntimeError(f"predicting {mods} failed on {len(run.failed)} frames: {run.failed[0]}")
     evaluation = evaluate("mods", mods, predictions, ModsOptions(palette="mods", workers=workers))

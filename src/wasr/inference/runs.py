@@ -10,7 +10,6 @@ from pathlib import Path
 
 from .. import __version__
 from ..data.frames import is_url, source_kind
-from .detector import Detector
 
 
 @dataclass
@@ -37,8 +36,38 @@ class PredictRun:
         seconds = self.finished - self.started
         return self.written / seconds if self.written and seconds > 0 else None
 
+    def summary(self, out, backend: str, age: float, resume: str) -> tuple[list[str], list[str], int]:
+        """What ``wasr predict`` says at the end: (lines, problems, exit status); ``age``: seconds since the
+        process started, ``resume``: the source's rule (``whole``: a rerun redoes it whole)."""
+        lines = [f"wrote {self.written} frames to {out} (backend {backend})"
+                 + (f", skipped {self.skipped} already done" if self.skipped else "")]
+        rate = f"{self.frames_per_s:.2f} frames/s" if self.frames_per_s else "no frame predicted"
+        startup = (f"start-up {age - (time.perf_counter() - self.first_out):.2f} s (to the first frame out), "
+                   if self.first_out else "")
+        lines.append(f"{startup}{rate}, wall {age:.2f} s")
+        problems = [f"failed: {problem}" for problem in self.failed]
+        if self.interrupted and resume != "never":
+            rerun = "a rerun redoes it whole" if resume == "whole" else "a rerun continues with the frames not done"
+            problems.append(f"interrupted: the outputs hold the {self.written} frames this run did; {rerun}")
+            return lines, problems, 130
+        return lines, problems, 1 if self.failed else 0
 
-def run_settings(detector: Detector, source, **outputs) -> dict:
+
+_IMPORTED = time.perf_counter()
+
+
+def process_age() -> float:
+    """Seconds since this process started (Linux: from /proc; elsewhere since this module was imported)."""
+    import os
+
+    try:
+        ticks = int(open("/proc/self/stat").read().rpartition(")")[2].split()[19])
+        return float(open("/proc/uptime").read().split()[0]) - ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return time.perf_counter() - _IMPORTED
+
+
+def run_settings(detector, source, **outputs) -> dict:
     """Everything that changes a prediction run's files: the model, weights, size, precision, source and
     ``outputs`` (a file or folder by its absolute path, a camera or URL as given; a single file, such as
     a video or a bag, also by its size and time of change, so that a rerun on a file replaced under the
@@ -52,10 +81,10 @@ def run_settings(detector: Detector, source, **outputs) -> dict:
     return {**settings, **outputs}
 
 
-def selection(stride: int = 1, max_frames: int | None = None, frame_times: dict | None = None) -> dict:
-    """The settings of a run's frame selection and frame times (by digest): only what differs from
-    every frame, untimed."""
-    kept = {"stride": stride} if stride != 1 else {}
+def selection(chosen, frame_times: dict | None = None) -> dict:
+    """The settings of a run's frame selection (a :class:`~wasr.data.frames.Selection`) and frame times
+    (by digest): only what differs from every frame, untimed."""
+    kept = chosen.settings()
     if frame_times:
         kept["frame_times"] = hashlib.sha256(json.dumps(sorted(frame_times.items())).encode()).hexdigest()
-    return kept | ({"max_frames": max_frames} if max_frames is not None else {})
+    return kept

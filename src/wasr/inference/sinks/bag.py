@@ -1,0 +1,47 @@
+"""``<bag>.wasr.mcap``: for each image message, with its header (stamp and frame id) and logged at its stamp,
+
+- ``/wasr/labels``: ``sensor_msgs/Image`` mono8, the card's class ids;
+- ``/wasr/overlay``: ``sensor_msgs/CompressedImage`` jpeg, the overlay of ``wasr predict --overlay``;
+- ``/wasr/obstacles``: ``vision_msgs/Detection2DArray`` (:func:`wasr.data.ros_messages.detections_message`);
+- ``/wasr/water_edge``: ``geometry_msgs/PolygonStamped`` in pixels
+  (:func:`wasr.data.ros_messages.water_edge_message`).
+
+Written under a temporary name, renamed at commit."""
+
+from __future__ import annotations
+
+from ...data import ros_messages as ros
+from ...data.rosbag import BagWriter
+from ...viz import detection_overlay
+from .base import Target, register_sink
+
+TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/wasr/obstacles",
+          "water_edge": "/wasr/water_edge"}
+
+
+@register_sink("bag")
+class OutputBag:
+    def __init__(self, target: Target):
+        self.path, self._writer = target.out / target.name, None
+
+    def done(self, frame) -> bool:
+        return self.path.is_file()
+
+    def begin(self, kept) -> None:
+        self._writer = BagWriter(self.path).__enter__()
+
+    def write(self, frame, detection) -> None:
+        stamp, scene = frame.record["stamp"], detection.scene.to_dict()
+        header = ros.header(stamp, frame.record["frame_id"])
+        overlay = detection_overlay(frame.image, detection.labels, detection.scene)
+        self._writer.write(TOPICS["labels"], ros.IMAGE, ros.image_message(detection.labels, header, "mono8"), stamp)
+        self._writer.write(TOPICS["overlay"], ros.COMPRESSED, ros.compressed_message(overlay, header), stamp)
+        self._writer.write(TOPICS["obstacles"], ros.DETECTIONS, ros.detections_message(scene, header), stamp)
+        self._writer.write(TOPICS["water_edge"], ros.POLYGON, ros.water_edge_message(scene, header), stamp)
+
+    def commit(self) -> None:
+        self._writer.close()
+
+    def abort(self) -> None:
+        if self._writer is not None:
+            self._writer.close(keep=False)
