@@ -113,10 +113,12 @@ def test_a_sequence_path_that_climbs_out_is_refused(tmp_path, path):
     result = evaluate("--dataset", dataset, "--predictions", predictions, "--out", tmp_path / "out")
     assert result.exit_code == 2 and f"sequence 2, path {path!r}" in result.stderr.replace("\n", " ")
     assert "refused" in result.stderr
-    from wasr.inference.predict import predict_mods  # the write side reads the same entries: refused first
+    from wasr.inference.predict import prepare  # the write side reads the same entries: refused first
+    from wasr.inference.spec import PredictSpec
+    from wasr.models import get_config
 
     with pytest.raises(InputError, match="sequence 2, path"):
-        predict_mods(None, dataset, tmp_path / "written")
+        prepare(PredictSpec(dataset, tmp_path / "written", layout="mods"), get_config("wasr_resnet18_imu"))
     assert not (tmp_path / "written").exists() and not (tmp_path / "frames").exists()
 
 

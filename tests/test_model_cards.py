@@ -304,7 +304,8 @@ def test_a_model_with_five_classes_trains_and_predicts(tmp_path, boats):
 
 
 def test_predictions_of_other_classes_are_written_through_the_card(tmp_path, boats):
-    from wasr.inference.predict import predict_images
+    from wasr.inference.predict import predict
+    from wasr.inference.spec import PredictSpec
 
     source = tmp_path / "frames"
     for frame in generate_scenes(3, 2, (64, 48)):
@@ -313,7 +314,7 @@ def test_predictions_of_other_classes_are_written_through_the_card(tmp_path, boa
     with torch.no_grad():
         detector.net.decoder.aspp.convs[0][0].bias[4] += 1e4  # every pixel a buoy
     for palette, expected in (("labels", 4), ("lars", PALETTES["lars"][0]), ("mods", PALETTES["mods"][0])):
-        predict_images(detector, str(source), tmp_path / palette, palette=palette)
+        predict(detector, PredictSpec(str(source), tmp_path / palette, palette=palette))
         written = read_image(tmp_path / palette / "0001.png") if palette != "labels" else \
             read_mask(tmp_path / palette / "0001.png")
         assert (written.reshape(-1, written.shape[-1] if written.ndim == 3 else 1) == expected).all(), palette

@@ -21,7 +21,11 @@ from wasr.data.synthetic.writers import ROSBAG_TOPICS, write_rosbag  # noqa: E40
 from wasr.errors import InputError  # noqa: E402
 from wasr.geometry import Offsets  # noqa: E402
 from wasr.inference.detector import Detector  # noqa: E402
-from wasr.inference.predict_bag import TOPICS, BagOptions, predict_bag  # noqa: E402
+from wasr.data.frames import Selection  # noqa: E402
+from wasr.inference.predict import predict as run_predict  # noqa: E402
+from wasr.inference.sinks.bag import TOPICS  # noqa: E402
+from wasr.inference.sources.bag import BagOptions  # noqa: E402
+from wasr.inference.spec import PredictSpec  # noqa: E402
 
 FRAMES = 3
 TYPES = {TOPICS["labels"]: ros.IMAGE, TOPICS["overlay"]: ros.COMPRESSED, TOPICS["obstacles"]: ros.DETECTIONS,
@@ -143,7 +147,7 @@ def test_horizons_come_from_the_imu_at_each_images_stamp(synthetic, detector, tm
         offsets = Offsets(truth["imu_offsets"]["roll"], truth["imu_offsets"]["pitch"])
         options = BagOptions(ROSBAG_TOPICS["image"], ROSBAG_TOPICS["imu"], ROSBAG_TOPICS["camera_info"],
                              offsets=offsets)
-        run = predict_bag(detector, path, tmp_path / "out", options)
+        run = run_predict(detector, PredictSpec(path, tmp_path / "out", bag=options))
     finally:
         detector.detect = real
     assert run.written == FRAMES and not run.failed
@@ -164,7 +168,7 @@ def test_an_image_without_an_imu_sample_fails_alone(detector, tmp_path):
         for stamp in (t0, t0 + 200_000_000, t0 + 1_800_000_000, t0 + 2_000_000_000):  # 1.6 s without a sample
             bag.write("/imu", ros.IMU, ros.imu_message(ros.header(stamp), ros.quaternion_from_rpy(0, 0)), stamp)
         bag.write("/info", ros.CAMERA_INFO, ros.camera_info_message(ros.header(t0), frames[0].K, (64, 48)), t0)
-    run = predict_bag(detector, tmp_path / "gap.mcap", tmp_path / "out", BagOptions("/image", "/imu", "/info"))
+    run = run_predict(detector, PredictSpec(tmp_path / "gap.mcap", tmp_path / "out", bag=BagOptions("/image", "/imu", "/info")))
     assert run.written == 2 and len(run.failed) == 1
     assert "1.6 s apart, more than the 1 s allowed" in run.failed[0]
     labels = by_topic(tmp_path / "out" / "gap.wasr.mcap", [TOPICS["labels"]])[TOPICS["labels"]]
@@ -218,7 +222,7 @@ def test_the_python_api_refuses_two_cameras(synthetic, detector, tmp_path):
     calib.write_text(json.dumps({"fx": 100, "fy": 100, "cx": 32, "cy": 24}))
     options = BagOptions(ROSBAG_TOPICS["image"], ROSBAG_TOPICS["imu"], ROSBAG_TOPICS["camera_info"], calib)
     with pytest.raises(InputError, match="give the camera one way"):
-        predict_bag(detector, path, tmp_path / "out", options)
+        run_predict(detector, PredictSpec(path, tmp_path / "out", bag=options))
 
 
 def test_a_camera_height_puts_metres_on_the_water_edge_and_the_obstacles(synthetic, tmp_path):
@@ -286,7 +290,7 @@ def test_the_clock_offset_moves_each_stamp_on_the_imu_clock(synthetic, detector,
         period = truth["frames"][1]["time"] - truth["frames"][0]["time"]
         options = BagOptions(ROSBAG_TOPICS["image"], ROSBAG_TOPICS["imu"], ROSBAG_TOPICS["camera_info"],
                              clock_offset=period)
-        run = predict_bag(detector, path, tmp_path / "out", options, max_frames=2)
+        run = run_predict(detector, PredictSpec(path, tmp_path / "out", bag=options, selection=Selection(max_frames=2)))
     finally:
         detector.detect = real
     assert run.written == 2

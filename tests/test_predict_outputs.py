@@ -94,10 +94,11 @@ def test_the_detections_file_is_rewritten_atomically(frames, tmp_path, monkeypat
     monkeypatch.setattr(os, "replace", killed)
     with pytest.raises(KeyboardInterrupt):
         from wasr.inference.detector import Detector
-        from wasr.inference.predict import predict_images
+        from wasr.inference.predict import predict as run_predict
+        from wasr.inference.spec import PredictSpec
 
         detector = Detector("wasr_resnet18", frames / "a.safetensors", backend="torch", size=(64, 48))
-        predict_images(detector, str(frames / "in"), out)
+        run_predict(detector, PredictSpec(str(frames / "in"), out))
     assert (out / "detections.jsonl").read_bytes() == before  # never 0 bytes
 
 

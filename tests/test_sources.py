@@ -163,31 +163,32 @@ def test_the_stop_signal_finishes_the_frame_in_hand_and_a_rerun_continues(tmp_pa
         return
     from wasr.inference.detector import Detector
     from wasr.inference.predict import predict
+    from wasr.inference.spec import PredictSpec
 
     for i in range(4):
         write_image(tmp_path / "in" / f"f{i}.png", gradient(96, 72, shift=40 * i))
     detector = Detector("wasr_resnet18", backend="torch", size=(64, 48))
     before = signal.getsignal(signal.SIGINT)  # SIG_IGN where the suite runs as a background job
-    run = predict(detector, str(tmp_path / "in"), tmp_path / "o", progress=interrupt_after_two)
+    run = predict(detector, PredictSpec(str(tmp_path / "in"), tmp_path / "o"), progress=interrupt_after_two)
     assert run.interrupted and run.written == 2
     assert [r["frame"] for r in lines(tmp_path / "o" / "detections.jsonl")] == ["f0", "f1"]
     assert signal.getsignal(signal.SIGINT) is before  # the handler is given back
-    rest = predict(detector, str(tmp_path / "in"), tmp_path / "o")
+    rest = predict(detector, PredictSpec(str(tmp_path / "in"), tmp_path / "o"))
     assert (rest.skipped, rest.written, rest.interrupted) == (2, 2, False)
 
     video = write_video(tmp_path / "clip.avi", [gradient(96, 72, shift=30 * i) for i in range(6)], fps=5.0)
-    run = predict(detector, str(video), tmp_path / "v", overlay=True, progress=interrupt_after_two)
+    run = predict(detector, PredictSpec(str(video), tmp_path / "v", overlay=True), progress=interrupt_after_two)
     assert run.interrupted and run.written == 2 and not run.failed  # not reported as a truncated file
     assert video_codec(tmp_path / "v" / "clip_overlay.mp4")["frames"] == 2  # finalised, it plays
     assert not json.loads((tmp_path / "v" / MANIFEST).read_text())["complete"]  # stopped early: to be redone
     earlier, during = (tmp_path / "v" / "detections.jsonl").read_text(), []
-    redo = predict(detector, str(video), tmp_path / "v", overlay=True,
+    redo = predict(detector, PredictSpec(str(video), tmp_path / "v", overlay=True),
                    progress=lambda done, total: during.append((tmp_path / "v" / "detections.jsonl").read_text()))
     assert (redo.written, redo.skipped, redo.interrupted) == (6, 0, False)
     assert during == [earlier] * 6  # the earlier outputs stay until the new ones replace them at the end
     assert len(lines(tmp_path / "v" / "detections.jsonl")) == 6
     assert video_codec(tmp_path / "v" / "clip_overlay.mp4")["frames"] == 6
-    done = predict(detector, str(video), tmp_path / "v", overlay=True)
+    done = predict(detector, PredictSpec(str(video), tmp_path / "v", overlay=True))
     assert (done.written, done.skipped) == (0, 6)  # done whole: skipped
 
 
@@ -200,26 +201,27 @@ def test_the_stop_signal_stops_a_bag_and_a_mods_run_cleanly(tmp_path):
     from wasr.data.synthetic.writers import ROSBAG_TOPICS, write_mods, write_rosbag
     from wasr.inference.detector import Detector
     from wasr.inference.predict import predict
-    from wasr.inference.predict_bag import BagOptions
+    from wasr.inference.sources.bag import BagOptions
+    from wasr.inference.spec import PredictSpec
 
     detector = Detector("wasr_resnet18_imu", backend="torch", size=(64, 48))
     bag = write_rosbag(generate_sequence(4, 4, (64, 48)), tmp_path / "run.mcap")
     options = BagOptions(ROSBAG_TOPICS["image"], ROSBAG_TOPICS["imu"], ROSBAG_TOPICS["camera_info"])
     before = signal.getsignal(signal.SIGINT)
-    run = predict(detector, bag, tmp_path / "b", bag=options, progress=interrupt_after_two)
+    run = predict(detector, PredictSpec(bag, tmp_path / "b", bag=options), progress=interrupt_after_two)
     assert run.interrupted and run.written == 2
     assert Bag(tmp_path / "b" / "run.wasr.mcap").counts["/wasr/labels"] == 2  # finalised with the frames done
     assert [r["frame"] for r in lines(tmp_path / "b" / "detections.jsonl")] == [0, 1]
     assert not json.loads((tmp_path / "b" / MANIFEST).read_text())["complete"]
     assert signal.getsignal(signal.SIGINT) is before
-    redo = predict(detector, bag, tmp_path / "b", bag=options)
+    redo = predict(detector, PredictSpec(bag, tmp_path / "b", bag=options))
     assert (redo.written, redo.skipped, redo.interrupted) == (4, 0, False)  # a stopped bag is redone whole
-    assert predict(detector, bag, tmp_path / "b", bag=options).skipped == 4  # a finished one is skipped
+    assert predict(detector, PredictSpec(bag, tmp_path / "b", bag=options)).skipped == 4  # a finished one is skipped
 
     dataset = write_mods([generate_sequence(5, 4, (64, 48))], tmp_path / "mods")
-    run = predict(detector, dataset, tmp_path / "m", layout="mods", progress=interrupt_after_two)
+    run = predict(detector, PredictSpec(dataset, tmp_path / "m", layout="mods"), progress=interrupt_after_two)
     assert run.interrupted and run.written == 2 and len(list((tmp_path / "m").rglob("*.png"))) == 2
-    rest = predict(detector, dataset, tmp_path / "m", layout="mods")
+    rest = predict(detector, PredictSpec(dataset, tmp_path / "m", layout="mods"))
     assert (rest.skipped, rest.written, rest.interrupted) == (2, 2, False)  # MODS continues per frame
 
 

@@ -21,8 +21,9 @@ from wasr.errors import InputError
 from wasr.imageio import read_image, read_mask, write_image
 from wasr.inference import backends
 from wasr.inference.detector import Detector
-from wasr.data.frames import Capture
-from wasr.inference.predict import _to_run, predict_capture, predict_images, predict_mods
+from wasr.inference.loop import refill
+from wasr.inference.predict import predict as run_predict
+from wasr.inference.spec import PredictSpec
 from wasr.models import Preprocess
 from wasr.viz import colorize
 
@@ -120,8 +121,8 @@ def test_export_writes_the_sequential_model_with_its_memory(weights, tmp_path):
 
 def test_to_run_refills_the_context_before_each_frame_to_write():
     todo = [False, False, False, False, False, False, False, True, False, True]
-    assert _to_run(todo, 0) == todo
-    assert _to_run(todo, 2) == [False] * 5 + [True] * 3 + [True, True]
+    assert refill(todo, 0) == todo
+    assert refill(todo, 2) == [False] * 5 + [True] * 3 + [True, True]
 
 
 def write_sequences(root, frames):
@@ -163,15 +164,15 @@ def test_a_resumed_run_refills_the_context_and_a_gap_resets_it(weights, frames, 
     source = write_sequences(tmp_path / "seqs", frames)
     d = detector(weights)
     out = tmp_path / "out"
-    predict_images(d, str(source), out, palette="labels")
+    run_predict(d, PredictSpec(str(source), out, palette="labels"))
     before = masks(out)
     (out / "a" / "002.png").unlink()
-    run = predict_images(d, str(source), out, palette="labels")
+    run = run_predict(d, PredictSpec(str(source), out, palette="labels"))
     assert (run.written, run.skipped) == (1, 5)
     assert masks(out)["a/002.png"].tobytes() == before["a/002.png"].tobytes()
 
     (source / "a" / "001.png").write_bytes(b"not a picture")  # a/002 now follows a gap
-    run = predict_images(d, str(source), tmp_path / "gap", palette="labels")
+    run = run_predict(d, PredictSpec(str(source), tmp_path / "gap", palette="labels"))
     assert len(run.failed) == 1 and "001.png" in run.failed[0]
     d.reset()
     fresh = d.detect(frames[2]).labels
@@ -190,14 +191,14 @@ def test_a_video_and_mods_sequences_start_with_a_fresh_context(weights, tmp_path
     used = detector(weights)
     for frame in sequences[1]:
         used.detect(frame.image, sequence="before")
-    predict_capture(used, Capture(video), tmp_path / "used", masks=True)
-    predict_capture(detector(weights), Capture(video), tmp_path / "fresh", masks=True)
+    run_predict(used, PredictSpec(video, tmp_path / "used", masks=True))
+    run_predict(detector(weights), PredictSpec(video, tmp_path / "fresh", masks=True))
     assert masks(tmp_path / "used").keys() == masks(tmp_path / "fresh").keys() != set()
     assert all(a.tobytes() == b.tobytes() for a, b in zip(masks(tmp_path / "used").values(),
                                                            masks(tmp_path / "fresh").values()))
 
     dataset = write_mods(sequences, tmp_path / "mods")
-    run = predict_mods(used, dataset, tmp_path / "predictions")
+    run = run_predict(used, PredictSpec(dataset, tmp_path / "predictions", layout="mods"))
     assert run.written == 6 and not run.failed
     frames = ModsLayout(dataset, coverage=False).frames
     start = next(f for f in frames if f.sequence != frames[0].sequence)  # the second sequence's first frame

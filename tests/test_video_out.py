@@ -8,7 +8,7 @@ import pytest
 
 from test_frames import gradient
 from wasr.data.frames import Frame
-from wasr.inference.predict import frame_caption
+from wasr.inference.sinks.files import frame_caption
 from wasr.postprocess import postprocess
 from wasr.videoio import H264Writer
 from wasr.viz import OVERLAY_LEGEND, detection_overlay
