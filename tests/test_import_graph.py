@@ -144,3 +144,9 @@ def test_the_checks_fail_on_a_cycle_and_a_wrong_way_arrow():
              "wasr.inference.benchmark": {"wasr.training.losses"}, "wasr.training.losses": set()}
     assert cycles(graph) == [["wasr.inference.backends", "wasr.inference.export"]]
     assert wrong_way(graph) == ["wasr.inference.benchmark -> wasr.training.losses"]
+
+
+def test_the_prediction_loop_imports_no_source_or_sink():
+    """The loop meets its frames and outputs through protocols: a new source or sink touches it not."""
+    reached = import_graph()["wasr.inference.loop"]
+    assert reached and not {m for m in reached if m.startswith(("wasr.inference.sources", "wasr.inference.sinks"))}

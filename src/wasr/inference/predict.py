@@ -40,12 +40,14 @@ def predict(detector, spec: PredictSpec, progress=None, source=None) -> PredictR
     settings = run_settings(detector, source.origin, **source.settings,
                             **({"sinks": list(spec.sinks)} if spec.sinks else {}))
     target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name, source.fps)
-    with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
-            spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:
-        sinks = open_sinks([*source.outputs, *spec.sinks], target)
-        if source.resume == "whole" and folder.finished and all(sink.done(None) for sink in sinks):
-            source.close()
-            return PredictRun(skipped=source.total or 0)
-        run = loop.run(detector, source, sinks, stop, progress)
-        folder.complete = not run.interrupted or source.live
-        return run
+    try:
+        with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
+                spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:
+            sinks = open_sinks([*source.outputs, *spec.sinks], target)
+            if source.resume == "whole" and folder.finished and all(sink.done(None) for sink in sinks):
+                return PredictRun(skipped=source.total or 0)
+            run = loop.run(detector, source, sinks, stop, progress)
+            folder.complete = not run.interrupted or source.live
+            return run
+    finally:
+        source.close()  # the loop closed it already, unless the run never started (a camera is let go)
