@@ -1,10 +1,23 @@
 """Operations on binary masks shared by the generator, post-processing and the evaluators:
 components, border-touching regions, MATLAB-style diagonal fill and speck
-cleaning, polygon fill with scikit-image's pixel rule, and fast column-wise morphology."""
+cleaning, polygon fill with scikit-image's pixel rule, and fast column-wise morphology; and the
+one check that a mask has the size of the image it belongs to."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from .errors import InputError
+
+
+def require_size(array: np.ndarray, shape, what: str, of: str = "its frame is", where=None, hint: str = "",
+                 error: type[InputError] = InputError) -> None:
+    """Refuse ``array`` (a mask, or a frame beside another) unless its height and width are ``shape``'s:
+    "``where``: the ``what`` is WxH but ``of`` WxH``hint``"."""
+    h, w = array.shape[:2]
+    if (h, w) != tuple(shape[:2]):
+        prefix = f"{where}: " if where else ""
+        raise error(f"{prefix}the {what} is {w}x{h} but {of} {shape[1]}x{shape[0]}{hint}")
 
 
 def largest_component(mask: np.ndarray) -> np.ndarray:

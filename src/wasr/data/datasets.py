@@ -24,6 +24,7 @@ import numpy as np
 
 from ..geometry.calibration import load_calibration
 from ..imageio import ImageError, read_image, read_mask
+from ..masks import require_size
 from ..errors import InputError
 from ..files import inside
 from .mods import ModsLayout
@@ -51,9 +52,7 @@ def read_image_list(path: Path) -> list[str]:
 
 def _labels(path: Path, shape, known: dict[int, int], dataset: str, names: dict[int, str] | None = None) -> np.ndarray:
     mask = read_mask(path)
-    if mask.shape != shape:
-        raise ImageError(f"{path}: the mask is {mask.shape[1]}x{mask.shape[0]} but its image is "
-                         f"{shape[1]}x{shape[0]}")
+    require_size(mask, shape, "mask", "its image is", path, error=ImageError)
     values = np.unique(mask)
     unknown = [int(v) for v in values if int(v) not in known]
     if unknown:
@@ -76,9 +75,7 @@ def _imu(path: Path, shape) -> np.ndarray:
         raise FileNotFoundError(f"{path}: IMU (horizon) mask not found; make one with `wasr horizon` "
                                 "or use a model without IMU")
     mask = read_mask(path)
-    if mask.shape != shape:
-        raise ImageError(f"{path}: the IMU mask is {mask.shape[1]}x{mask.shape[0]} but its image is "
-                         f"{shape[1]}x{shape[0]}")
+    require_size(mask, shape, "IMU mask", "its image is", path, error=ImageError)
     if not np.isin(mask, (0, 1, 255)).all():
         raise ImageError(f"{path}: an IMU mask holds 0 and 1 (or 255), found {np.unique(mask)[:8].tolist()}")
     return (mask > 0).view(np.uint8)
@@ -113,9 +110,7 @@ def read_context(folder: Path, name: str, shape, length: int, file_name) -> list
             raise FileNotFoundError(f"{path}: context frame t-{offset} of {name} not found (a temporal model "
                                     f"takes the {length} frames before each image)")
         frame = read_image(path)
-        if frame.shape != shape:
-            raise ImageError(f"{path}: the context frame is {frame.shape[1]}x{frame.shape[0]} but its image is "
-                             f"{shape[1]}x{shape[0]}")
+        require_size(frame, shape, "context frame", "its image is", path, error=ImageError)
         frames.append(frame)
     return frames
 

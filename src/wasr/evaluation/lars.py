@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..masks import require_size
 from ..palettes import PROTOCOL_CLASSES
 
 if TYPE_CHECKING:
@@ -80,9 +81,10 @@ def evaluate_frame(prediction: np.ndarray, semantic: np.ndarray, panoptic: np.nd
     from .common import EvaluationError
 
     h, w = semantic.shape
-    if panoptic.shape[:2] != (h, w) or panoptic.ndim != 3:
-        raise EvaluationError(f"{name or 'frame'}: the panoptic mask is {panoptic.shape[1]}x{panoptic.shape[0]} but the semantic "
-                              f"mask {w}x{h}; a frame's masks have one size")
+    require_size(panoptic, (h, w), "panoptic mask", "the semantic mask", name or "frame",
+                 "; a frame's masks have one size", EvaluationError)
+    if panoptic.ndim != 3:
+        raise EvaluationError(f"{name or 'frame'}: the panoptic mask is not an RGB image")
     prediction = resize_like_pil(prediction, (w, h))
     valid = semantic != IGNORE
     intersection, union = np.zeros(3, np.int64), np.zeros(3, np.int64)

@@ -13,6 +13,7 @@ from ..data.mods import ANNOTATIONS, OFFSETS, ModsLayout
 from ..geometry import mods_offsets
 from ..geometry.calibration import load_calibration
 from ..imageio import read_mask
+from ..masks import require_size
 from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
 from .mods import FrameResult, evaluate_frame, summarise
 from .options import ModsOptions, OffsetSource, Protocol
@@ -82,9 +83,9 @@ def _score(task: _Task, palette: tuple) -> FrameResult:
                               f"{w}x{h}; a prediction must have the frame's shape (any scale)")
     prediction = resize_nearest(raw, (w, h))
     ignore = _ignore_mask(task.ignore) if task.ignore else None
-    if ignore is not None and ignore.shape != (h, w):
-        raise EvaluationError(f"{task.ignore}: the ignore mask is {ignore.shape[1]}x{ignore.shape[0]} but the frames "
-                              f"are {w}x{h} (their horizon masks in imus/)")
+    if ignore is not None:
+        require_size(ignore, (h, w), "ignore mask", "the frames are", task.ignore, " (their horizon masks in imus/)",
+                     EvaluationError)
     return evaluate_frame(prediction, task.annotation, task.coverage, (horizon > 0).view(np.uint8), task.roll,
                           task.pitch, task.K, task.dist, task.exhaustive, ignore, task.sequence, task.name,
                           **task.rules)

@@ -14,6 +14,7 @@ from ..files import sha256
 from ..data.horizon_masks import AngleOptions, AngleSource
 from ..geometry.calibration import Calibration, load_calibration
 from ..imageio import read_mask
+from ..masks import require_size
 
 
 @dataclass(frozen=True)
@@ -75,10 +76,7 @@ class HorizonSource:
         if self.imu_dir is not None:
             path = self.imu_dir / f"{frame.name}.png"
             mask = read_mask(path)
-            h, w = frame.image.shape[:2]
-            if mask.shape != (h, w):
-                raise InputError(f"{path}: the horizon mask is {mask.shape[1]}x{mask.shape[0]} but its frame is "
-                                 f"{w}x{h}; a mask must have its frame's size")
+            require_size(mask, frame.image.shape, "horizon mask", where=path, hint="; a mask must have its frame's size")
             return {"imu_mask": mask}
         roll, pitch = self.angles(frame)
         return {"roll": roll, "pitch": pitch, "calibration": self.calibration, "camera_height": self.camera_height}
