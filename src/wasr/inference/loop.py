@@ -35,7 +35,8 @@ class FrameSource(Protocol):
 
     ``resume``: how a rerun with the same settings continues: ``"frames"`` (frame by frame),
     ``"whole"`` (skipped when done whole, redone whole otherwise) or ``"never"`` (a live source);
-    ``total``: the frames it will give (None: unknown, a live source)."""
+    ``total``: the frames it will give (None: unknown, a live source).  A class that subclasses it
+    inherits the no-op ``finish`` and ``close``."""
 
     resume: str
     total: int | None
@@ -46,24 +47,27 @@ class FrameSource(Protocol):
         """After the last frame: raise when nothing could be read; report in ``run.failed`` what it
         knows went wrong (a video shorter than its container says)."""
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Let go of what it holds open (idempotent)."""
 
 
 class Sink(Protocol):
     """One kind of output.  ``done(frame)``: it holds this frame's output, written from the frame's
     inputs as they are now (``done(None)``: the whole run's output is there); ``begin(kept)``: the
     frames of an earlier run whose outputs stay; ``commit()`` makes what was written final (under
-    its own names), ``abort()`` drops it."""
+    its own names), ``abort()`` drops it.  A subclass inherits the no-op ``begin`` and ``abort``."""
 
     def done(self, frame: Frame | None) -> bool: ...
 
-    def begin(self, kept: list[Frame]) -> None: ...
+    def begin(self, kept: list[Frame]) -> None:
+        """Before the first frame."""
 
     def write(self, frame: Frame, detection) -> None: ...
 
     def commit(self) -> None: ...
 
-    def abort(self) -> None: ...
+    def abort(self) -> None:
+        """After an error: drop what was written."""
 
 
 class StopOnSignal:

@@ -13,6 +13,7 @@ from __future__ import annotations
 from ...data import ros_messages as ros
 from ...data.rosbag import BagWriter
 from ...viz import detection_overlay
+from ..loop import Sink
 from .base import Target, register_sink
 
 TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/wasr/obstacles",
@@ -20,7 +21,7 @@ TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/w
 
 
 @register_sink("bag")
-class OutputBag:
+class OutputBag(Sink):
     def __init__(self, target: Target):
         self.path, self._writer = target.out / target.name, None
 

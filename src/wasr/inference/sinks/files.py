@@ -9,6 +9,7 @@ from datetime import datetime, timezone
 
 from ...imageio import write_image
 from ...viz import colorize, detection_overlay
+from ..loop import Sink
 from .base import Target, register_sink
 
 
@@ -23,7 +24,7 @@ def frame_caption(frame) -> str:
     return f"frame {frame.index}{when}"
 
 
-class FrameFiles:
+class FrameFiles(Sink):
     """One picture per frame, ``folder/<frame path><suffix>`` below ``--out``; done when it was written
     after each of the frame's input files last changed (a frame replaced in place is redone)."""
 
@@ -47,8 +48,6 @@ class FrameFiles:
         except OSError:
             return False
 
-    def begin(self, kept) -> None:
-        pass
 
     def write(self, frame, detection) -> None:
         path = self.path(frame)

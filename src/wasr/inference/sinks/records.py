@@ -7,6 +7,7 @@ import json
 import os
 
 from ...files import write_bytes_atomic
+from ..loop import Sink
 from .base import Target, register_sink
 
 
@@ -24,7 +25,7 @@ def _read(jsonl) -> dict[str, tuple[str, list | None]]:
 
 
 @register_sink("detections")
-class Detections:
+class Detections(Sink):
     def __init__(self, target: Target):
         self.target, self.path = target, target.out / "detections.jsonl"
         self._stamped = target.resume == "frames"

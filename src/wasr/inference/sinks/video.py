@@ -5,12 +5,13 @@ from __future__ import annotations
 
 from ...videoio import H264Writer
 from ...viz import detection_overlay
+from ..loop import Sink
 from .base import Target, register_sink
 from .files import frame_caption
 
 
 @register_sink("overlay_video")
-class OverlayVideo:
+class OverlayVideo(Sink):
     def __init__(self, target: Target):
         self.path = target.out / f"{target.name}_overlay.mp4"
         self._video = H264Writer(self.path, target.fps)
@@ -18,8 +19,6 @@ class OverlayVideo:
     def done(self, frame) -> bool:
         return self.path.is_file()
 
-    def begin(self, kept) -> None:
-        pass
 
     def write(self, frame, detection) -> None:
         overlay = detection_overlay(frame.image, detection.labels, detection.scene, caption=frame_caption(frame))

@@ -18,6 +18,7 @@ from ...files import sha256
 from ...geometry.calibration import load_calibration
 from ...geometry.imu import Offsets
 from ..runs import selection
+from ..loop import FrameSource
 from .base import register_source
 
 
@@ -72,7 +73,7 @@ def open_bag(config, source, options: BagOptions | None) -> Bag:
 
 
 @register_source
-class BagSource:
+class BagSource(FrameSource):
     resume, live, fps, palette = "whole", False, None, None
     outputs = ["bag", "detections"]
 
@@ -113,6 +114,3 @@ class BagSource:
         if not run.written and not run.interrupted:
             raise BagError(f"{self.origin}: no image of {self.options.image_topic} could be predicted: "
                            f"{run.failed[0]}")
-
-    def close(self) -> None:
-        pass

@@ -9,11 +9,12 @@ from ...data.rosbag import is_bag
 from ...imageio import ImageError
 from ..horizons import require_horizons
 from ..runs import selection
+from ..loop import FrameSource
 from .base import register_source
 
 
 @register_source
-class CaptureSource:
+class CaptureSource(FrameSource):
     palette = None
 
     @staticmethod

@@ -7,11 +7,12 @@ from ...data.frames import ImageFiles, source_kind
 from ...data.rosbag import is_bag
 from ..horizons import require_horizons
 from ..runs import selection
+from ..loop import FrameSource
 from .base import register_source
 
 
 @register_source
-class Images:
+class Images(FrameSource):
     resume, live, name, fps, palette = "frames", False, "", None, None
 
     @staticmethod
@@ -35,9 +36,3 @@ class Images:
             if self.horizons:
                 frame.with_inputs(self.horizons.inputs, [self.mask_dir / f"{frame.name}.png"] if self.mask_dir else [])
             yield frame
-
-    def finish(self, run) -> None:
-        pass
-
-    def close(self) -> None:
-        pass

@@ -9,11 +9,12 @@ from ...data.mods import ModsLayout
 from ...errors import InputError
 from ...imageio import read_image, read_mask
 from ..runs import selection
+from ..loop import FrameSource
 from .base import register_source
 
 
 @register_source
-class Mods:
+class Mods(FrameSource):
     resume, live, name, fps, palette = "frames", False, "", None, "mods"
     outputs = ["masks"]
 
@@ -37,9 +38,3 @@ class Mods:
             if self.imu:
                 frame.with_inputs(lambda _, entry=entry: {"imu_mask": read_mask(entry.imu)}, [entry.imu])
             yield frame
-
-    def finish(self, run) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
