@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from enum import Enum
 from pathlib import Path
 from typing import Optional
@@ -9,6 +10,7 @@ from typing import Optional
 import typer
 from typer.core import TyperGroup
 
+from .data import SYNTH_LAYOUTS
 from .errors import InputError, MissingPackage
 from .inference import BACKENDS
 from .evaluation.options import OffsetSource, Palette, Protocol
@@ -38,7 +40,7 @@ def _choices(name: str, values) -> type[Enum]:
 
 MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
 SourceLayout = _choices("SourceLayout", ("tree", "mods"))
-SynthLayout = _choices("SynthLayout", ("mastr", "mods", "lars", "video", "rosbag"))
+SynthLayout = _choices("SynthLayout", SYNTH_LAYOUTS)
 Units = _choices("Units", ("deg", "rad"))
 Backend = _choices("Backend", ("auto", *BACKENDS))
 Device = _choices("Device", ("auto", "cpu", "cuda"))
@@ -60,8 +62,8 @@ def _main(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 # Options of `wasr horizon` and `wasr predict`: the camera and where each frame's roll and pitch come from.
-CALIB = typer.Option(None, "--calib", "-c", help="camera calibration: OpenCV/MODS YAML (M1, D1), or YAML/JSON "
-                     "with fx, fy, cx, cy")
+CALIB_HELP = "camera calibration: OpenCV/MODS YAML (M1, D1), or YAML/JSON with fx, fy, cx, cy"
+CALIB = typer.Option(None, "--calib", "-c", help=CALIB_HELP)
 IMU_LOG = typer.Option(None, help="CSV timestamp,roll,pitch: angles at each frame's time")
 MODS_JSON = typer.Option(None, help="MODS mods.json: angles per frame of a MODS sequence")
 SEQUENCE = typer.Option(None, help="with --mods-json: the sequence folder (default: the folder above SOURCE)")
@@ -102,47 +104,33 @@ def _fail(error: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+@contextmanager
+def _progress(description: str):
+    """A transient progress bar; yields the ``progress(done, total)`` callback the library calls."""
+    from rich.progress import Progress
+
+    with Progress(transient=True) as bar:
+        task = bar.add_task(description, total=None)
+        yield lambda done, total: bar.update(task, completed=done, total=total or None)
+
+
 @app.command()
 def models(pattern: str = typer.Argument("*", help="a model's name (its whole card), or a shell-style filter, "
                                                    "e.g. 'wasr_*_imu'")) -> None:
     """List the registered models' cards (a table); a model's name prints its whole card."""
-    import torch
+    from .models import describe_models
 
-    from .models import build_model, get_config, list_models
-
-    def parameters(name: str) -> int:
-        with torch.device("meta"):
-            return sum(p.numel() for p in build_model(name).parameters())
-
-    if pattern in list_models():
-        typer.echo(get_config(pattern).describe())
-        typer.echo(f"  parameters    {parameters(pattern):,}")
-        return
-    typer.echo(f"{'name':<24}{'encoder':<11}{'imu':<5}{'family':<15}{'classes':>7}{'size':>9}{'stride':>7}"
-               f"{'parameters':>12}  weights")
-    for name in list_models(pattern):
-        card = get_config(name)
-        typer.echo(f"{name:<24}{card.encoder:<11}{'yes' if card.imu else 'no':<5}{card.family:<15}"
-                   f"{len(card.classes):>7}{card.size[0]:>5}x{card.size[1]:<3}{card.output_stride:>7}"
-                   f"{parameters(name):>12,}  {card.weights.file_name if card.weights else '-'}")
+    typer.echo(describe_models(pattern))
 
 
 @app.command()
 def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt or .safetensors file")) -> None:
     """Tell which registered models a checkpoint fits, and show its metadata."""
-    from .models import CheckpointError, fitting_models, read_state_dict
+    from .models import inspect_checkpoint
 
-    try:
-        state, metadata = read_state_dict(checkpoint)
-    except (CheckpointError, FileNotFoundError) as e:
-        _fail(e)
-    typer.echo(f"{checkpoint}: {len(state)} tensors, "
-               f"{sum(t.numel() for t in state.values()):,} values")
-    for key, value in metadata.items():
-        typer.echo(f"  {key}: {value}")
-    fits = fitting_models(state)
-    typer.echo(f"fits: {', '.join(fits)}" if fits else "fits none of the registered models")
-    if not fits:
+    found = inspect_checkpoint(checkpoint)
+    typer.echo("\n".join(found.lines()))
+    if not found.fits:
         raise typer.Exit(code=1)
 
 
@@ -164,19 +152,14 @@ def demo(
 
     options = {"minutes": minutes, "ablation": ablation, "samples": samples}
     settings = DemoSettings.quick(**options) if quick else DemoSettings(**options, max_steps=steps)
-    try:
-        result = run_demo(out, settings, overwrite=overwrite, workers=workers, say=typer.echo)
-    except (FileExistsError, ValueError, RuntimeError) as e:
-        _fail(e)
-    typer.echo("\nMODS protocol on the synthetic test set:\n" + summary_table(result.rows))
-    typer.echo(f"\nreport: {result.report}")
+    result = run_demo(out, settings, overwrite=overwrite, workers=workers, say=typer.echo)
+    typer.echo(f"\nMODS protocol on the synthetic test set:\n{summary_table(result.rows)}\n\nreport: {result.report}")
 
 
 @app.command()
 def horizon(
     source: str = typer.Argument(..., help="a folder of frames (recursive), one image, a glob, or a video"),
-    calib: Path = typer.Option(..., "--calib", "-c", help="camera calibration: OpenCV/MODS YAML (M1, D1), or "
-                               "YAML/JSON with fx, fy, cx, cy"),
+    calib: Path = typer.Option(..., "--calib", "-c", help=CALIB_HELP),
     imu_log: Optional[Path] = IMU_LOG,
     mods_json: Optional[Path] = MODS_JSON,
     sequence: Optional[str] = SEQUENCE,
@@ -195,33 +178,13 @@ def horizon(
     overwrite: bool = typer.Option(False, help="replace the masks an earlier `wasr horizon` wrote there"),
 ) -> None:
     """Write 0/1 horizon masks (MaSTr1325 'imus' naming) from a calibration and IMU angles."""
-    from rich.progress import Progress
+    from .data.horizon_masks import write_source_masks
 
-    from .data.frames import ImageFiles, open_frames, read_frame_times, source_kind
-    from .data.horizon_masks import default_mask_folder, write_horizon_masks
-    from .geometry import load_calibration
-
-    if source_kind(source) in ("camera", "stream"):
-        raise InputError(f"{source}: a live source has no end to write masks for; record it (or give a video, "
-                         "a folder or a glob)")
     angles = _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
                      pitch_offset, offsets)
-    raw, mounting = angles.resolve(source)
-    camera = load_calibration(calib)
-    frames = open_frames(source, read_frame_times(frame_times) if frame_times else None, exclude=(out, overlay_dir))
-    if out is None:  # beside the folder of frames (a glob's: the folder its matches share)
-        out = default_mask_folder(frames.root if isinstance(frames, ImageFiles) and not Path(source).is_file()
-                                  else source)
-    with Progress(transient=True) as bar:
-        task = bar.add_task("horizon masks", total=len(frames) or None)
-        run = write_horizon_masks(frames, camera, raw, out, mounting, overlay_dir,
-                                  progress=lambda done, total: bar.update(task, completed=done), overwrite=overwrite)
-    rolls = [r for _, r, _ in run.frames]
-    pitches = [p for _, _, p in run.frames]
-    typer.echo(f"wrote {len(run.frames)} masks to {run.out_dir}"
-               + (f" and overlays to {run.overlay_dir}" if run.overlay_dir else ""))
-    typer.echo(f"roll {min(rolls):.2f} to {max(rolls):.2f} deg, pitch {min(pitches):.2f} to "
-               f"{max(pitches):.2f} deg (after offsets {mounting.roll:.3f}, {mounting.pitch:.3f})")
+    with _progress("horizon masks") as progress:
+        run = write_source_masks(source, calib, angles, out, overlay_dir, frame_times, overwrite, progress)
+    typer.echo("\n".join(run.lines()))
 
 
 @app.command()
@@ -239,33 +202,13 @@ def synth(
                                    "are removed)"),
 ) -> None:
     """Generate synthetic maritime frames with full ground truth in a real dataset's layout."""
-    from rich.progress import Progress
+    from .data.synthetic.writers import write_layout
 
-    from .data.synthetic import generate_scenes, generate_sequence
-    from .data.synthetic.writers import write_lars, write_mastr, write_mods, write_rosbag, write_video
-    from .outputs import OutputFolder
-
-    layout = layout.value
-    size_wh = parse_size(size)
-    if context and layout not in ("mastr", "lars"):
-        raise InputError(f"--context {context}: the {layout} layout is a sequence already; context frames are "
-                         "for the mastr and lars layouts")
-    total = frames * (num_sequences if layout == "mods" else 1)
-    with OutputFolder(out, "synth", overwrite=overwrite), Progress(transient=True) as bar:
-        task = bar.add_task(f"synthetic {layout}", total=total)
-        tick = lambda done: bar.update(task, completed=done)  # noqa: E731
-        if layout == "mastr":
-            write_mastr(generate_scenes(seed, frames, size_wh, context=context, fps=fps), out, progress=tick)
-        elif layout == "lars":
-            write_lars(generate_scenes(seed, frames, size_wh, context=context, fps=fps), out, progress=tick)
-        elif layout == "mods":
-            write_mods((generate_sequence(seed + k, frames, size_wh, fps) for k in range(num_sequences)), out,
-                       progress=tick)
-        elif layout == "video":
-            write_video(generate_sequence(seed, frames, size_wh, fps), out / "synthetic.mp4", fps, progress=tick)
-        else:
-            write_rosbag(generate_sequence(seed, frames, size_wh, fps), out / "synthetic.mcap", fps, progress=tick)
-    typer.echo(f"wrote {total} {layout} frames ({size_wh[0]}x{size_wh[1]}, seed {seed}) to {out}")
+    width, height = parse_size(size)
+    with _progress(f"synthetic {layout.value}") as progress:
+        total = write_layout(layout.value, out, frames, seed, (width, height), num_sequences, fps, context, overwrite,
+                             progress)
+    typer.echo(f"wrote {total} {layout.value} frames ({width}x{height}, seed {seed}) to {out}")
 
 
 @app.command("synth-sheet")
@@ -275,14 +218,9 @@ def synth_sheet(
     seed: int = typer.Option(1, help="generator seed"),
 ) -> None:
     """A contact sheet of generated frames beside their labels, boxes and water edges."""
-    from .data.synthetic import generate_scenes
-    from .imageio import write_image
-    from .viz import colorize, contact_sheet, draw_truth
+    from .data.synthetic.writers import write_sheet
 
-    pairs = [(f.image, draw_truth(colorize(f.labels), [o.bbox for o in f.obstacles], f.water_edges))
-             for f in generate_scenes(seed, frames)]
-    write_image(out, contact_sheet(pairs))
-    typer.echo(f"wrote {out} ({frames} scenes, seed {seed})")
+    typer.echo(f"wrote {write_sheet(out, frames, seed)} ({frames} scenes, seed {seed})")
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
@@ -296,26 +234,12 @@ def train(
 ) -> None:
     """Train WaSR, WaSR-T or a baseline; extra arguments override settings: optim.lr=1e-5 trainer.devices=2."""
     from .training.config import load_config
-    from .training.trainer import train as run_training, training_plan
+    from .training.trainer import planned_config, train as run_training
 
     settings = load_config(config, ctx.args)
-    if print_config:
-        import yaml
-
-        budget = training_plan(settings)
-        typer.echo(yaml.safe_dump(settings, sort_keys=False).rstrip())
-        typer.echo("# plan")
-        for line in budget.lines():
-            typer.echo(f"# {line}")
-        return
-    result = run_training(settings, resume=resume)
-    if result.final_weights:
-        typer.echo(f"final weights   {result.final_weights}")
-    if result.best_weights:
-        typer.echo(f"best weights    {result.best_weights} (by validation obstacle IoU)")
-    shown = {k: v for k, v in result.metrics.items() if k.startswith("val/")}
-    for key, value in sorted(shown.items()):
-        typer.echo(f"{key:<18}{value:.4f}")
+    lines = [planned_config(settings)] if print_config else run_training(settings, resume=resume).lines()
+    for line in lines:
+        typer.echo(line)
 
 
 @app.command()
@@ -344,25 +268,14 @@ def evaluate(
     rectified: bool = typer.Option(False, help="MODD2: score against annotationsV2_rectified"),
 ) -> None:
     """Score predictions on a benchmark with the numbers its official toolkit gives."""
-    from rich.progress import Progress
-
     from .evaluation.options import options_for
-    from .evaluation.protocol import evaluate as run
-    from .evaluation.report import table, write_report
-    from .outputs import OutputFolder
+    from .evaluation.report import evaluate_into, table
 
-    existing = next(p for p in (out, *out.parents) if p.exists() or p == p.parent)
-    if not existing.is_dir():  # found before the evaluation, not after it
-        _fail(ValueError(f"--out {out}: {existing} is a file; give a folder for summary.json, frames.csv and "
-                         "sequences.csv"))
     options = options_for(protocol, corrected, palette=palette, offsets=offsets, mapping=mapping,
                           calibration=calib_dir, missing="skip" if skip_missing else None, workers=workers,
                           method=method, rectified=rectified)
-    with OutputFolder(out, "evaluate", overwrite=True, rewrites=True), Progress(transient=True) as bar:
-        task = bar.add_task(f"evaluating ({protocol.value})", total=None)
-        result = run(protocol, dataset, predictions, options,
-                     progress=lambda done, total: bar.update(task, completed=done, total=total))
-        paths = write_report(result, out)
+    with _progress(f"evaluating ({protocol.value})") as progress:
+        result, paths = evaluate_into(out, protocol, dataset, predictions, options, progress)
     typer.echo(table(result.summary))
     if result.summary.missing:
         typer.echo(f"{result.summary.missing} frames had no prediction and were not scored")
@@ -478,6 +391,8 @@ def predict(
         raise typer.Exit(code=code)
 
 
+
+
 @app.command()
 def export(
     out: Path = typer.Option(..., "--out", "-o", help="the .onnx file to write, or an existing folder to write "
@@ -490,13 +405,9 @@ def export(
     """Export a model to ONNX (dynamic batch) and check it against PyTorch float32."""
     from .inference.export import export_onnx
 
-    try:
-        report = export_onnx(model, out, str(weights) if weights else None, parse_size(size) if size else None, dynamic_size)
-    except (ValueError, FileNotFoundError) as e:
-        _fail(e)
+    report = export_onnx(model, out, str(weights) if weights else None, parse_size(size) if size else None, dynamic_size)
     typer.echo(f"wrote {report.path}: ONNX Runtime vs PyTorch float32 on {report.checked_on}: relative error "
                f"{report.relative_error:.2e}, argmax agreement {report.argmax_agreement:.2%}")
-
 
 @app.command()
 def quantize(

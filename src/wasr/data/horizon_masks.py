@@ -12,13 +12,14 @@ from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ..geometry.calibration import Calibration
+from ..errors import InputError
+from ..geometry.calibration import Calibration, load_calibration
 from ..geometry.horizon import horizon_line, line_mask
 from ..geometry.imu import ImuError, ImuLog, Offsets, mods_offsets
 from ..imageio import write_image
 from ..outputs import OutputFolder
 from ..viz import horizon_overlay
-from .frames import Capture, Frame, ImageFiles
+from .frames import Capture, Frame, ImageFiles, open_frames, read_frame_times, source_kind
 from .mods import ModsLayout
 
 AngleSource = Callable[[Frame], tuple[float, float]]
@@ -125,11 +126,20 @@ class AngleOptions:
 
 @dataclass
 class HorizonRun:
-    """What :func:`write_horizon_masks` wrote: per frame (name, roll, pitch) in degrees."""
+    """What :func:`write_horizon_masks` wrote: per frame (name, roll, pitch) in degrees, after ``offsets``."""
 
     out_dir: Path
     frames: list[tuple[str, float, float]] = field(default_factory=list)
     overlay_dir: Path | None = None
+    offsets: Offsets = Offsets()
+
+    def lines(self) -> list[str]:
+        """What was written, and the range of the angles (``wasr horizon`` prints them)."""
+        rolls, pitches = [r for _, r, _ in self.frames], [p for _, _, p in self.frames]
+        return [f"wrote {len(self.frames)} masks to {self.out_dir}"
+                + (f" and overlays to {self.overlay_dir}" if self.overlay_dir else ""),
+                f"roll {min(rolls):.2f} to {max(rolls):.2f} deg, pitch {min(pitches):.2f} to {max(pitches):.2f} deg "
+                f"(after offsets {self.offsets.roll:.3f}, {self.offsets.pitch:.3f})"]
 
 
 def default_mask_folder(source) -> Path:
@@ -151,7 +161,7 @@ def write_horizon_masks(source: ImageFiles | Capture, calibration: Calibration, 
     wrote (a dataset's own ``imus``) are never replaced, and an earlier run's only with
     ``overwrite``.
     """
-    run = HorizonRun(Path(out_dir), overlay_dir=Path(overlay_dir) if overlay_dir else None)
+    run = HorizonRun(Path(out_dir), overlay_dir=Path(overlay_dir) if overlay_dir else None, offsets=offsets)
     total = len(source)
     with ExitStack() as folders:
         for folder in filter(None, (run.out_dir, run.overlay_dir)):
@@ -172,3 +182,21 @@ def write_horizon_masks(source: ImageFiles | Capture, calibration: Calibration, 
             if progress:
                 progress(done, total)
     return run
+
+
+def write_source_masks(source: str, calibration, angles: AngleOptions, out=None, overlay_dir=None, frame_times=None,
+                       overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> HorizonRun:
+    """``wasr horizon``: the masks of a folder (recursive), an image, a glob or a video, from the
+    ``calibration`` file and ``angles`` (:class:`AngleOptions`), as :func:`write_horizon_masks` writes
+    them; ``out`` defaults to :func:`default_mask_folder` of the folder (a glob's: the folder its
+    matches share); ``frame_times``: a CSV of frame,timestamp for a folder of frames."""
+    if source_kind(source) in ("camera", "stream"):
+        raise InputError(f"{source}: a live source has no end to write masks for; record it (or give a video, "
+                         "a folder or a glob)")
+    raw, mounting = angles.resolve(source)
+    camera = load_calibration(calibration)
+    frames = open_frames(source, read_frame_times(frame_times) if frame_times else None, exclude=(out, overlay_dir))
+    if out is None:
+        out = default_mask_folder(frames.root if isinstance(frames, ImageFiles) and not Path(source).is_file()
+                                  else source)
+    return write_horizon_masks(frames, camera, raw, out, mounting, overlay_dir, progress, overwrite)

@@ -1,5 +1,5 @@
 """The one writer of evaluation results, for every protocol: summary.json, frames.csv,
-sequences.csv and the printed table.
+sequences.csv and the printed table; :func:`evaluate_into` is ``wasr evaluate``.
 
 summary.json keeps one layout across versions (scripts read it): ``protocol``, ``frames``,
 ``water_edge``, ``obstacles`` (``overall``; MODS ``danger_zone``; LaRS ``fp_water_share``),
@@ -16,8 +16,11 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..files import write_bytes_atomic
+from ..outputs import OutputFolder
 from ..palettes import PROTOCOL_CLASSES
+from .common import EvaluationError
 from .options import Protocol
+from .protocol import evaluate
 from .summary import Detections, Evaluation, LarsScores, ModsScores, Scores, Summary
 
 
@@ -102,6 +105,20 @@ def write_report(evaluation: Evaluation, out) -> dict[str, Path]:
         return paths
     paths["sequences"] = write_bytes_atomic(out / "sequences.csv", _csv(sequence_rows(evaluation.summary)))
     return paths
+
+
+def evaluate_into(out, protocol, dataset, predictions, options=None, progress=None) -> tuple[Evaluation, dict]:
+    """``wasr evaluate``: :func:`~.protocol.evaluate`, then :func:`write_report` into the folder ``out``
+    (an :class:`~wasr.outputs.OutputFolder`; an earlier evaluation's files there are replaced, kept if
+    this one fails).  A file where the folder would be is refused before anything is scored."""
+    out = Path(out)
+    existing = next(p for p in (out, *out.parents) if p.exists() or p == p.parent)
+    if not existing.is_dir():
+        raise EvaluationError(f"--out {out}: {existing} is a file; give a folder for summary.json, frames.csv and "
+                              "sequences.csv")
+    with OutputFolder(out, "evaluate", overwrite=True, rewrites=True):
+        evaluation = evaluate(protocol, dataset, predictions, options, progress)
+        return evaluation, write_report(evaluation, out)
 
 
 def percent(value: float | None, digits: int = 1, sign: str = "%") -> str:

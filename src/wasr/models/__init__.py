@@ -11,6 +11,7 @@ _EXPORTS = {
     "LabelClass": "card", "ModelCard": "card", "PublishedWeights": "card", "Reported": "card",
     "Preprocess": "preprocess",
     "build_model": "building", "fitting_models": "building", "load_weights": "building", "model_of": "building",
+    "CheckpointSummary": "building", "describe_models": "building", "inspect_checkpoint": "building",
     "get_config": "registry", "list_models": "registry", "register_model": "registry", "weights_file": "registry",
     "WaSR": "wasr", "WaSRT": "wasr_t",
 }

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import torch
 from torch import nn
@@ -102,3 +104,46 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
         load_weights(model, weights_file(name, weights),
                      dtypes=str(weights) == PUBLISHED and config.weights.sha256 is None)
     return model
+
+
+def parameter_count(name: str) -> int:
+    """The parameters of a registered model, counted on the meta device (no memory, no weights)."""
+    with torch.device("meta"):
+        return sum(p.numel() for p in build_model(name).parameters())
+
+
+def describe_models(pattern: str = "*") -> str:
+    """``wasr models``: a table of the cards whose names match ``pattern``; a model's name: its whole card."""
+    if pattern in list_models():
+        return f"{get_config(pattern).describe()}\n  parameters    {parameter_count(pattern):,}"
+    lines = [f"{'name':<24}{'encoder':<11}{'imu':<5}{'family':<15}{'classes':>7}{'size':>9}{'stride':>7}"
+             f"{'parameters':>12}  weights"]
+    for name in list_models(pattern):
+        card = get_config(name)
+        lines.append(f"{name:<24}{card.encoder:<11}{'yes' if card.imu else 'no':<5}{card.family:<15}"
+                     f"{len(card.classes):>7}{card.size[0]:>5}x{card.size[1]:<3}{card.output_stride:>7}"
+                     f"{parameter_count(name):>12,}  {card.weights.file_name if card.weights else '-'}")
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class CheckpointSummary:
+    """What :func:`inspect_checkpoint` found in a checkpoint file."""
+
+    path: Path
+    tensors: int
+    values: int
+    metadata: dict[str, str]
+    fits: list[str]  # the registered models it fits exactly
+
+    def lines(self) -> list[str]:
+        fits = f"fits: {', '.join(self.fits)}" if self.fits else "fits none of the registered models"
+        return [f"{self.path}: {self.tensors} tensors, {self.values:,} values",
+                *(f"  {key}: {value}" for key, value in self.metadata.items()), fits]
+
+
+def inspect_checkpoint(path: str | os.PathLike) -> CheckpointSummary:
+    """``wasr inspect``: a checkpoint's size, metadata and the registered models it fits."""
+    state, metadata = read_state_dict(path)
+    return CheckpointSummary(Path(path), len(state), sum(t.numel() for t in state.values()), metadata,
+                             fitting_models(state))

@@ -71,7 +71,7 @@ def get_config(name: str) -> ModelCard:
     if name not in _REGISTRY:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=3)
         hint = f" Did you mean {', '.join(close)}?" if close else ""
-        raise ValueError(f"unknown model {name!r}.{hint} Models: {', '.join(_REGISTRY)}")
+        raise InputError(f"unknown model {name!r}.{hint} Models: {', '.join(_REGISTRY)}")
     return _REGISTRY[name][0]
 
 

@@ -37,6 +37,13 @@ class TrainResult:
     metrics: dict
     steps: int = 0  # optimizer steps taken, over all runs of a resumed training
 
+    def lines(self) -> list[str]:
+        """The weights written and the validation figures (``wasr train`` prints them)."""
+        lines = [f"final weights   {self.final_weights}"] if self.final_weights else []
+        if self.best_weights:
+            lines.append(f"best weights    {self.best_weights} (by validation obstacle IoU)")
+        return lines + [f"{key:<18}{value:.4f}" for key, value in sorted(self.metrics.items()) if key.startswith("val/")]
+
 
 def _datasets(config: dict, card):
     d = config["data"]
@@ -75,6 +82,15 @@ def training_plan(config: dict) -> Plan:
     if not images:
         raise DatasetError(f"data.train: the training set at {config['data']['train']} holds no images")
     return plan(config, images, trainer.world_size)
+
+
+def planned_config(config: dict) -> str:
+    """``wasr train --print-config``: ``config`` as YAML, then its :func:`training_plan` as ``#`` comments."""
+    import yaml
+
+    budget = training_plan(config)
+    return "\n".join([yaml.safe_dump(config, sort_keys=False).rstrip(), "# plan",
+                      *(f"# {line}" for line in budget.lines())])
 
 
 def train(config: dict, resume: bool = False) -> TrainResult:

@@ -10,7 +10,8 @@ files a real MODS download lacks: ``sequence_mapping.txt``, the toolkit's table 
 ``imu_offsets.json``, the true mounting offsets), and a LaRS split (``image_list.txt``, ``images/``, ``semantic_masks/``,
 ``panoptic_masks/``, ``panoptic_annotations.json``; frames with context add ``images_seq/``
 with each image's sequence up to it, and are named ``<scene>_<frame>`` as LaRS's are), and a
-ROS 2 bag (MCAP: images, IMU, camera info).
+ROS 2 bag (MCAP: images, IMU, camera info).  :func:`write_layout` is ``wasr synth``, :func:`write_sheet`
+``wasr synth-sheet``.
 """
 
 from __future__ import annotations
@@ -22,11 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ...errors import InputError
 from ...files import write_bytes_atomic
 from ...imageio import write_image
-from .. import mods
+from ...outputs import OutputFolder
+from .. import SYNTH_LAYOUTS, mods
 from ..datasets import LARS_CONTEXT_DIR, MASTR_CONTEXT_DIR, lars_context_name, mastr_context_name
-from .scene import IGNORE, SyntheticFrame
+from .scene import IGNORE, SyntheticFrame, generate_scenes, generate_sequence
 
 Progress = Callable[[int], None] | None
 
@@ -278,3 +281,48 @@ def write_rosbag(frames: Iterable[SyntheticFrame], path, fps: float = 10.0, prog
         "imu_offsets": {"roll": last.meta["imu_offsets"][0], "pitch": last.meta["imu_offsets"][1]},
         "frames": truth})
     return path
+
+
+def write_layout(layout: str, out, frames: int = 20, seed: int = 0, size: tuple[int, int] = (512, 384),
+                 sequences: int = 2, fps: float = 10.0, context: int = 0, overwrite: bool = False,
+                 progress: Callable[[int, int], None] | None = None) -> int:
+    """``wasr synth``: ``frames`` generated scenes (mods: per sequence, of ``sequences``) of ``size``
+    (width, height) written in ``layout`` (:data:`~wasr.data.SYNTH_LAYOUTS`) into the folder ``out``
+    (an :class:`~wasr.outputs.OutputFolder`: an earlier ``wasr synth`` output is replaced only with
+    ``overwrite``); ``context``: mastr, lars: also the frames before each one.  Returns the number of
+    frames written; ``progress(done, total)`` is called as they are."""
+    if layout not in SYNTH_LAYOUTS:
+        raise InputError(f"layout {layout!r}: choose {', '.join(SYNTH_LAYOUTS)}")
+    if frames < 1 or sequences < 1 or min(size) < 1:
+        raise InputError(f"{frames} frames, {sequences} sequences of {size[0]}x{size[1]}: give at least one frame "
+                         "and one sequence, of a positive width and height")
+    if context < 0:
+        raise InputError(f"context {context}: the number of frames before each frame, 0 or more")
+    if context and layout not in ("mastr", "lars"):
+        raise InputError(f"--context {context}: the {layout} layout is a sequence already; context frames are "
+                         "for the mastr and lars layouts")
+    out, total = Path(out), frames * (sequences if layout == "mods" else 1)
+    tick = (lambda done: progress(done, total)) if progress else None  # noqa: E731
+    with OutputFolder(out, "synth", overwrite=overwrite):
+        if layout in ("mastr", "lars"):
+            write = write_mastr if layout == "mastr" else write_lars
+            write(generate_scenes(seed, frames, size, context=context, fps=fps), out, progress=tick)
+        elif layout == "mods":
+            write_mods((generate_sequence(seed + k, frames, size, fps) for k in range(sequences)), out, progress=tick)
+        elif layout == "video":
+            write_video(generate_sequence(seed, frames, size, fps), out / "synthetic.mp4", fps, progress=tick)
+        else:
+            write_rosbag(generate_sequence(seed, frames, size, fps), out / "synthetic.mcap", fps, progress=tick)
+    return total
+
+
+def write_sheet(path, frames: int = 8, seed: int = 1) -> Path:
+    """``wasr synth-sheet``: a contact sheet of ``frames`` generated scenes beside their labels, boxes and
+    water edges, as an image at ``path``."""
+    from ...viz import colorize, contact_sheet, draw_truth
+
+    if frames < 1:
+        raise InputError(f"frames {frames}: a contact sheet needs at least one scene")
+    pairs = [(f.image, draw_truth(colorize(f.labels), [o.bbox for o in f.obstacles], f.water_edges))
+             for f in generate_scenes(seed, frames)]
+    return write_image(path, contact_sheet(pairs))
