@@ -6,7 +6,9 @@ import torch
 from typer.testing import CliRunner
 
 import wasr
+from wasr.models import inspect_checkpoint
 from wasr.cli import app
+from wasr.errors import InputError
 from wasr.imageio import write_image
 
 ODD = {  # file name: (what torch.save writes, what the error says)
@@ -71,3 +73,15 @@ def test_export_refuses_a_name_that_is_no_onnx_file_and_a_folder_it_cannot_write
 def test_a_folder_given_as_a_checkpoint_is_named(tmp_path):
     code, output = run("inspect", tmp_path)
     assert code == 2 and f"error: {tmp_path}: a folder, not a checkpoint file" in output
+
+
+def test_inspect_checkpoint_is_wasr_inspect(odd, tmp_path):
+    path = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
+    found = inspect_checkpoint(path)
+    assert found.fits == ["wasr_resnet18"] and found.metadata["architecture"] == "wasr_resnet18"
+    assert found.lines()[0] == f"{path}: {found.tensors} tensors, {found.values:,} values"
+    assert found.lines()[-1] == "fits: wasr_resnet18"
+    with pytest.raises(InputError, match="holds a list, not a state dict"):
+        inspect_checkpoint(odd / "list.pth")
+    with pytest.raises(FileNotFoundError, match="checkpoint file not found"):
+        inspect_checkpoint(tmp_path / "absent.pth")

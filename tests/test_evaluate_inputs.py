@@ -337,3 +337,14 @@ def test_a_rerun_that_fails_keeps_the_earlier_evaluation(tmp_path):
     failed = evaluate("--dataset", dataset, "--predictions", tmp_path / "empty", "--out", out)
     assert failed.exit_code == 2
     assert {name: (out / name).read_bytes() for name in before} == before  # nothing lost to the failed run
+
+
+def test_evaluate_into_refuses_a_file_for_a_folder_before_scoring(tmp_path):
+    from wasr.evaluation.report import evaluate_into
+
+    dataset, predictions = mods_copy(tmp_path)
+    (tmp_path / "results.json").write_text("keep me")
+    with pytest.raises(InputError, match="is a file; give a folder for summary.json"):
+        evaluate_into(tmp_path / "results.json" / "sub", "mods", dataset, tmp_path / "nowhere")
+    evaluation, paths = evaluate_into(tmp_path / "out", "mods", dataset, predictions)
+    assert evaluation.summary.scores.frames == 18 and sorted(paths) == ["frames", "sequences", "summary"]

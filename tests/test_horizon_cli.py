@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from test_frames import gradient, write_video
-from wasr.data.horizon_masks import fixed_angles, write_horizon_masks
+from wasr.data.horizon_masks import AngleOptions, fixed_angles, write_horizon_masks, write_source_masks
+from wasr.errors import InputError
 from wasr.geometry import Calibration, horizon_mask
 from wasr.data.frames import open_frames
 from wasr.imageio import read_image, read_mask, write_image
@@ -160,3 +161,14 @@ def test_a_nested_folder_gets_masks_with_the_names_predict_looks_for(tmp_path, c
 def test_a_live_source_is_refused(tmp_path, calibration):
     result = run("rtsp://127.0.0.1:9/x", "-c", calibration, "--roll", 0, "--pitch", 0)
     assert result.returncode == 2 and "a live source has no end to write masks for" in result.stderr
+
+
+def test_write_source_masks_is_wasr_horizon_and_refuses_what_it_refuses(tmp_path, calibration, frames):
+    run_ = write_source_masks(str(frames), calibration, AngleOptions(roll=4, pitch=-1.5))
+    assert run_.out_dir == frames.parent / "imus" and len(run_.frames) == 3
+    assert run_.lines()[1] == "roll 4.00 to 4.00 deg, pitch -1.50 to -1.50 deg (after offsets 0.000, 0.000)"
+    with pytest.raises(InputError, match="a live source has no end to write masks for"):
+        write_source_masks("rtsp://127.0.0.1:9/x", calibration, AngleOptions(roll=0, pitch=0))
+    with pytest.raises(InputError, match="give the angles one way"):
+        write_source_masks(str(frames), calibration, AngleOptions(), out=tmp_path / "none")
+    assert not (tmp_path / "none").exists()

@@ -25,8 +25,9 @@ from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
 from wasr.imageio import read_image, read_mask, write_image
 from wasr.inference.detector import Detector
+from wasr.errors import InputError
 from wasr.models import (CheckpointError, LabelClass, ModelCard, Preprocess, PublishedWeights, build_model,
-                         get_config, list_models, registry)
+                         describe_models, get_config, list_models, registry)
 from wasr.models.card import WASR_CLASSES
 from wasr.palettes import PALETTES
 from wasr.training.data import TrainingSet
@@ -94,6 +95,16 @@ def test_wasr_models_prints_the_table_and_a_whole_card():
                  "MODD2: water_edge_px 9.6, water_edge_std_px 18.5, tp 6166, fp 679, fn 151, f1_percent 93.7",
                  "f1_percent 91.4", "parameters    84,563,636"):
         assert text in card.output, text
+
+
+def test_describe_models_is_wasr_models_and_an_unknown_name_is_an_input_error():
+    table = describe_models("wasr_resnet101*").splitlines()
+    assert [row.split()[0] for row in table[1:]] == list_models("wasr_resnet101*")
+    assert describe_models("none_such*").splitlines() == table[:1]
+    parameters = sum(p.numel() for p in build_model("wasr_resnet18").parameters())
+    assert describe_models("wasr_resnet18").endswith(f"\n  parameters    {parameters:,}")
+    with pytest.raises(InputError, match="unknown model 'wasr_resnet18_imuu'. Did you mean"):
+        get_config("wasr_resnet18_imuu")
 
 
 def test_saved_weights_carry_the_card(tmp_path):

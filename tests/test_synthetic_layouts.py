@@ -10,7 +10,8 @@ import pytest
 from wasr.data.datasets import IGNORE_INDEX, LaRS, MaSTr1325, MODS, DatasetError
 from wasr.data.frames import open_frames
 from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence
-from wasr.data.synthetic.writers import write_lars, write_mastr, write_mods, write_video
+from wasr.data.synthetic.writers import write_lars, write_layout, write_mastr, write_mods, write_sheet, write_video
+from wasr.errors import InputError
 from wasr.imageio import ImageError, read_image, read_mask, write_image
 
 SMALL = (256, 192)
@@ -172,3 +173,22 @@ def test_synth_cli_writes_layouts_and_guards_folders(tmp_path):
     assert bad.returncode == 2 and "mastr" in bad.stderr
     result = synth("--layout", "mods", "--out", tmp_path / "mods", "--frames", 2, "--num-sequences", 2, "--size", "128x96")
     assert result.returncode == 0 and len(MODS(tmp_path / "mods")) == 4
+
+
+def test_write_layout_is_wasr_synth_and_refuses_what_it_refuses(tmp_path):
+    seen = []
+    assert write_layout("mods", tmp_path / "m", frames=2, size=(64, 48), sequences=2,
+                        progress=lambda done, total: seen.append((done, total))) == 4
+    assert len(MODS(tmp_path / "m")) == 4 and seen[-1] == (4, 4)
+    for kwargs, message in (({"layout": "coco"}, "layout 'coco': choose mastr, mods, lars, video, rosbag"),
+                            ({"layout": "mods", "context": 2}, "the mods layout is a sequence already"),
+                            ({"layout": "video", "frames": 0}, "give at least one frame and one sequence"),
+                            ({"layout": "mastr", "size": (0, 48)}, "of a positive width and height"),
+                            ({"layout": "lars", "context": -1}, "context -1: the number of frames before each")):
+        with pytest.raises(InputError, match=message):
+            write_layout(out=tmp_path / "x", **kwargs)
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(InputError, match="is not empty"):
+        write_layout("mods", tmp_path / "m", frames=1, size=(64, 48))
+    with pytest.raises(InputError, match="at least one scene"):
+        write_sheet(tmp_path / "sheet.png", frames=0)

@@ -31,7 +31,7 @@ from wasr.training.data import ResumableSampler, TrainingSet, open_dataset
 from wasr.training.losses import conv_weights
 from wasr.training.module import WaSRTraining
 from wasr.training.plan import plan, poly
-from wasr.training.trainer import train
+from wasr.training.trainer import TrainResult, planned_config, train
 
 ROOT = Path(__file__).resolve().parents[1]
 IMU_INPUT = Preprocess(get_config("wasr_resnet18_imu"), (64, 48))  # what the tiny recipes train on
@@ -480,3 +480,13 @@ def test_the_published_recipe_steps_as_the_published_litmodel(tmp_path):
         assert torch.allclose(ours[key], value, rtol=1e-6, atol=1e-9), key  # bitwise equal on this CPU
         moved += not torch.equal(value, before[key])
     assert moved > 100
+
+
+def test_planned_config_and_a_results_lines_are_what_wasr_train_prints(mastr, tmp_path):
+    config = load_config("wasr_pytorch", [f"data.train.root={mastr}", "data.val=null", "trainer.accelerator=cpu"])
+    text = planned_config(config)
+    assert yaml.safe_load(text) == config and "\n# plan\n# training images     4\n" in text
+    with pytest.raises(InputError, match="strategy ddpp"):
+        planned_config({**config, "trainer": {**config["trainer"], "strategy": "ddpp"}})
+    result = TrainResult(tmp_path, tmp_path / "final.safetensors", None, None, {"val/iou": 0.5, "train/loss": 2.0})
+    assert result.lines() == [f"final weights   {tmp_path / 'final.safetensors'}", "val/iou           0.5000"]
