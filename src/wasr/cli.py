@@ -29,8 +29,7 @@ class _Commands(TyperGroup):
             _fail(error)
 
 
-app = typer.Typer(cls=_Commands, no_args_is_help=True,
-                  help="WaSR maritime obstacle detection: models, inference, training, evaluation.")
+app = typer.Typer(cls=_Commands, no_args_is_help=True)  # its help: the docstring of _main
 
 
 def _choices(name: str, values) -> type[Enum]:
@@ -269,17 +268,14 @@ def evaluate(
 ) -> None:
     """Score predictions on a benchmark with the numbers its official toolkit gives."""
     from .evaluation.options import options_for
-    from .evaluation.report import evaluate_into, table
+    from .evaluation.report import evaluate_into, report_text
 
     options = options_for(protocol, corrected, palette=palette, offsets=offsets, mapping=mapping,
                           calibration=calib_dir, missing="skip" if skip_missing else None, workers=workers,
                           method=method, rectified=rectified)
     with _progress(f"evaluating ({protocol.value})") as progress:
-        result, paths = evaluate_into(out, protocol, dataset, predictions, options, progress)
-    typer.echo(table(result.summary))
-    if result.summary.missing:
-        typer.echo(f"{result.summary.missing} frames had no prediction and were not scored")
-    typer.echo(f"wrote {paths['summary']}, " + ", ".join(p.name for key, p in paths.items() if key != "summary"))
+        evaluation, paths = evaluate_into(out, protocol, dataset, predictions, options, progress)
+    typer.echo(report_text(evaluation, paths))
 
 
 SRC, MOD, HOR, OUT, BAG, RUN = "Source", "Model", "Horizon and geometry", "Outputs", "ROS 2 bags", "Run"

@@ -110,7 +110,8 @@ def write_report(evaluation: Evaluation, out) -> dict[str, Path]:
 def evaluate_into(out, protocol, dataset, predictions, options=None, progress=None) -> tuple[Evaluation, dict]:
     """``wasr evaluate``: :func:`~.protocol.evaluate`, then :func:`write_report` into the folder ``out``
     (an :class:`~wasr.outputs.OutputFolder`; an earlier evaluation's files there are replaced, kept if
-    this one fails).  A file where the folder would be is refused before anything is scored."""
+    this one fails); returns the evaluation and the report's paths.  A file where the folder would be
+    is refused before anything is scored."""
     out = Path(out)
     existing = next(p for p in (out, *out.parents) if p.exists() or p == p.parent)
     if not existing.is_dir():
@@ -119,6 +120,15 @@ def evaluate_into(out, protocol, dataset, predictions, options=None, progress=No
     with OutputFolder(out, "evaluate", overwrite=True, rewrites=True):
         evaluation = evaluate(protocol, dataset, predictions, options, progress)
         return evaluation, write_report(evaluation, out)
+
+
+def report_text(evaluation: Evaluation, paths: dict[str, Path]) -> str:
+    """The :func:`table`, how many frames had no prediction, and the files written (``wasr evaluate`` prints it)."""
+    lines = [table(evaluation.summary)]
+    if evaluation.summary.missing:
+        lines.append(f"{evaluation.summary.missing} frames had no prediction and were not scored")
+    written = ", ".join(p.name for key, p in paths.items() if key != "summary")
+    return "\n".join([*lines, f"wrote {paths['summary']}, {written}"])
 
 
 def percent(value: float | None, digits: int = 1, sign: str = "%") -> str:
