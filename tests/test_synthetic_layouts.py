@@ -182,9 +182,10 @@ def test_write_layout_is_wasr_synth_and_refuses_what_it_refuses(tmp_path):
     assert len(MODS(tmp_path / "m")) == 4 and seen[-1] == (4, 4)
     for kwargs, message in (({"layout": "coco"}, "layout 'coco': choose mastr, mods, lars, video, rosbag"),
                             ({"layout": "mods", "context": 2}, "the mods layout is a sequence already"),
-                            ({"layout": "video", "frames": 0}, "give at least one frame and one sequence"),
-                            ({"layout": "mastr", "size": (0, 48)}, "of a positive width and height"),
-                            ({"layout": "lars", "context": -1}, "context -1: the number of frames before each")):
+                            ({"layout": "video", "frames": 0}, "frames 0, sequences 2, size 512x384, context 0: "
+                                                               "the counts and the size must be positive"),
+                            ({"layout": "mastr", "size": (0, 48)}, "size 0x48"),
+                            ({"layout": "lars", "context": -1}, "the context 0 or more")):
         with pytest.raises(InputError, match=message):
             write_layout(out=tmp_path / "x", **kwargs)
     assert not (tmp_path / "x").exists()

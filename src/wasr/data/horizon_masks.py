@@ -184,17 +184,18 @@ def write_horizon_masks(source: ImageFiles | Capture, calibration: Calibration, 
     return run
 
 
-def write_source_masks(source: str, calibration, angles: AngleOptions, out=None, overlay_dir=None, frame_times=None,
-                       overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> HorizonRun:
+def write_source_masks(source: str, calibration_file, angles: AngleOptions, out=None, overlay_dir=None,
+                       frame_times=None, overwrite: bool = False,
+                       progress: Callable[[int, int], None] | None = None) -> HorizonRun:
     """``wasr horizon``: the masks of a folder (recursive), an image, a glob or a video, from the
-    ``calibration`` file and ``angles`` (:class:`AngleOptions`), as :func:`write_horizon_masks` writes
+    ``calibration_file`` and ``angles`` (:class:`AngleOptions`), as :func:`write_horizon_masks` writes
     them; ``out`` defaults to :func:`default_mask_folder` of the folder (a glob's: the folder its
     matches share); ``frame_times``: a CSV of frame,timestamp for a folder of frames."""
     if source_kind(source) in ("camera", "stream"):
         raise InputError(f"{source}: a live source has no end to write masks for; record it (or give a video, "
                          "a folder or a glob)")
     raw, mounting = angles.resolve(source)
-    camera = load_calibration(calibration)
+    camera = load_calibration(calibration_file)
     frames = open_frames(source, read_frame_times(frame_times) if frame_times else None, exclude=(out, overlay_dir))
     if out is None:
         out = default_mask_folder(frames.root if isinstance(frames, ImageFiles) and not Path(source).is_file()

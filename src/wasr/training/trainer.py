@@ -42,7 +42,8 @@ class TrainResult:
         lines = [f"final weights   {self.final_weights}"] if self.final_weights else []
         if self.best_weights:
             lines.append(f"best weights    {self.best_weights} (by validation obstacle IoU)")
-        return lines + [f"{key:<18}{value:.4f}" for key, value in sorted(self.metrics.items()) if key.startswith("val/")]
+        shown = sorted((key, value) for key, value in self.metrics.items() if key.startswith("val/"))
+        return lines + [f"{key:<18}{value:.4f}" for key, value in shown]
 
 
 def _datasets(config: dict, card):

@@ -10,8 +10,8 @@ files a real MODS download lacks: ``sequence_mapping.txt``, the toolkit's table 
 ``imu_offsets.json``, the true mounting offsets), and a LaRS split (``image_list.txt``, ``images/``, ``semantic_masks/``,
 ``panoptic_masks/``, ``panoptic_annotations.json``; frames with context add ``images_seq/``
 with each image's sequence up to it, and are named ``<scene>_<frame>`` as LaRS's are), and a
-ROS 2 bag (MCAP: images, IMU, camera info).  :func:`write_layout` is ``wasr synth``, :func:`write_sheet`
-``wasr synth-sheet``.
+ROS 2 bag (MCAP: images, IMU, camera info).  :func:`write_layout` is ``wasr synth``,
+:func:`write_sheet` ``wasr synth-sheet``.
 """
 
 from __future__ import annotations
@@ -293,11 +293,9 @@ def write_layout(layout: str, out, frames: int = 20, seed: int = 0, size: tuple[
     frames written; ``progress(done, total)`` is called as they are."""
     if layout not in SYNTH_LAYOUTS:
         raise InputError(f"layout {layout!r}: choose {', '.join(SYNTH_LAYOUTS)}")
-    if frames < 1 or sequences < 1 or min(size) < 1:
-        raise InputError(f"{frames} frames, {sequences} sequences of {size[0]}x{size[1]}: give at least one frame "
-                         "and one sequence, of a positive width and height")
-    if context < 0:
-        raise InputError(f"context {context}: the number of frames before each frame, 0 or more")
+    if min(frames, sequences, *size) < 1 or context < 0:
+        raise InputError(f"frames {frames}, sequences {sequences}, size {size[0]}x{size[1]}, context {context}: "
+                         "the counts and the size must be positive, the context 0 or more")
     if context and layout not in ("mastr", "lars"):
         raise InputError(f"--context {context}: the {layout} layout is a sequence already; context frames are "
                          "for the mastr and lars layouts")
