@@ -78,6 +78,8 @@ OFFSETS = typer.Option(OffsetSource.NONE, help="with --mods-json: the sequence's
                        "toolkit's table (toolkit) or the dataset's imu_offsets.json (file); none: only "
                        "--roll-offset/--pitch-offset")
 
+WORKERS = typer.Option(2, min=1, help="processes scoring frames in parallel")  # of `wasr demo` and `wasr evaluate`
+
 
 def _angles(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset, pitch_offset,
             offsets):
@@ -143,7 +145,7 @@ def demo(
                                  "(mastr_examples/); skipped when absent"),
     quick: bool = typer.Option(False, help="a handful of frames and three training steps (about a minute)"),
     overwrite: bool = typer.Option(False, help="replace an earlier demo in --out"),
-    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel"),
+    workers: int = WORKERS,
 ) -> None:
     """The whole system on synthetic data: generate, train, predict, evaluate (MODS), report."""
     from .demo.pipeline import DemoSettings, run_demo
@@ -262,7 +264,7 @@ def evaluate(
     skip_missing: bool = typer.Option(False, help="score the frames that have predictions instead of stopping"),
     corrected: bool = typer.Option(False, help="fix the toolkits' quirks (MODS: horizon test, overshoot, edge "
                                    "reference; MODD2: sky holes)"),
-    workers: int = typer.Option(2, min=1, help="processes scoring frames in parallel"),
+    workers: int = WORKERS,
     method: Optional[str] = typer.Option(None, help="MODD2: the method folder inside each seqNN/ folder"),
     rectified: bool = typer.Option(False, help="MODD2: score against annotationsV2_rectified"),
 ) -> None:
