@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import wasr
-from wasr.demo.pipeline import DemoSettings, cpu_precision
+from wasr.demo.pipeline import DemoSettings, cpu_precision, run_demo
+from wasr.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT.parent / "shared" / "samples"
@@ -176,3 +177,11 @@ def test_the_demo_leaves_global_warning_filters_and_logger_levels_as_it_found_th
     with _quiet_lightning():
         assert logger.level == logging.WARNING
     assert logger.level == logging.DEBUG and warnings.filters == filters
+
+
+def test_run_demo_refuses_what_wasr_demo_refuses_before_any_work(tmp_path):
+    with pytest.raises(InputError, match="minutes 0.01: give a training budget of at least 0.05 minutes"):
+        DemoSettings.quick(minutes=0.01)
+    with pytest.raises(InputError, match="workers 0: give at least 1 process"):
+        run_demo(tmp_path / "demo", DemoSettings.quick(), workers=0)
+    assert not (tmp_path / "demo").exists()

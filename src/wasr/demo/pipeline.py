@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..files import write_bytes_atomic
 from ..outputs import OutputFolder
 
@@ -57,6 +58,10 @@ class DemoSettings:
     max_steps: int = -1  # a step bound instead of (or with) the time budget
     log_every: int = 5  # steps between logged training losses
     gallery: int = 6
+
+    def __post_init__(self):
+        if not self.minutes >= 0.05:  # what `wasr demo --minutes` allows
+            raise InputError(f"minutes {self.minutes}: give a training budget of at least 0.05 minutes")
 
     @classmethod
     def quick(cls, **changes) -> DemoSettings:
@@ -204,6 +209,8 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
 
     from .report import write_demo_report
 
+    if workers < 1:  # refused before the data is made and the models trained
+        raise InputError(f"workers {workers}: give at least 1 process to score frames")
     out = Path(out)
     with OutputFolder(out, "demo", overwrite=overwrite) as outputs, _quiet_lightning():
         clock = _Stages(outputs)
