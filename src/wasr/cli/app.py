@@ -1,0 +1,43 @@
+"""The ``wasr`` command and its one error path: every user error is one ``error:`` line and exit status 2."""
+
+from __future__ import annotations
+
+import typer
+from typer.core import TyperGroup
+
+from ..errors import InputError
+
+#: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
+USER_ERRORS = (InputError, OSError)
+
+
+def fail(error: Exception) -> None:
+    typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code=2)
+
+
+class _Commands(TyperGroup):
+    """Every command's input errors become ``error: <message>`` and exit status 2, never a traceback."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except USER_ERRORS as error:
+            fail(error)
+
+
+app = typer.Typer(cls=_Commands, no_args_is_help=True)  # its help: the docstring of _main
+
+
+def _version(show: bool) -> None:
+    if show:
+        from .. import __version__
+
+        typer.echo(f"wasr {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="print the version and exit")) -> None:
+    """WaSR maritime obstacle detection: models, inference, training, evaluation."""

@@ -1,0 +1,83 @@
+"""What the commands share: choices, the camera and angle options, sizes, progress bars, help panels."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from enum import Enum
+
+import typer
+
+from ..data import SYNTH_LAYOUTS
+from ..errors import InputError
+from ..evaluation.options import OffsetSource
+from ..inference import BACKENDS
+
+
+def _choices(name: str, values) -> type[Enum]:
+    """An Enum of string choices, so that --help and shell completion list them."""
+    return Enum(name, {v.replace("-", "_"): v for v in values}, type=str)
+
+
+MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
+SourceLayout = _choices("SourceLayout", ("tree", "mods"))
+SynthLayout = _choices("SynthLayout", SYNTH_LAYOUTS)
+Units = _choices("Units", ("deg", "rad"))
+Backend = _choices("Backend", ("auto", *BACKENDS))
+Device = _choices("Device", ("auto", "cpu", "cuda"))
+Runtime = _choices("Runtime", BACKENDS)
+
+
+SRC, MOD, HOR, OUT, BAG, RUN = "Source", "Model", "Horizon and geometry", "Outputs", "ROS 2 bags", "Run"  # panels
+
+# Options of `wasr horizon` and `wasr predict`: the camera and where each frame's roll and pitch come from.
+CALIB_HELP = "camera calibration: OpenCV/MODS YAML (M1, D1), or YAML/JSON with fx, fy, cx, cy"
+CALIB = typer.Option(None, "--calib", "-c", help=CALIB_HELP, rich_help_panel=HOR)
+IMU_LOG = typer.Option(None, help="CSV timestamp,roll,pitch: angles at each frame's time", rich_help_panel=HOR)
+MODS_JSON = typer.Option(None, help="MODS mods.json: angles per frame of a MODS sequence", rich_help_panel=HOR)
+SEQUENCE = typer.Option(None, help="with --mods-json: the sequence folder (default: the folder above SOURCE)",
+                        rich_help_panel=HOR)
+ROLL = typer.Option(None, help="fixed roll in degrees for every frame", rich_help_panel=HOR)
+PITCH = typer.Option(None, help="fixed pitch in degrees for every frame", rich_help_panel=HOR)
+IMU_UNITS = typer.Option(Units.deg, help="units of the IMU log's angles", rich_help_panel=HOR)
+CLOCK_OFFSET = typer.Option(0.0, help="seconds added to frame times to reach the log's clock", rich_help_panel=HOR)
+FRAME_TIMES = typer.Option(None, help="CSV frame,timestamp for a folder of frames", rich_help_panel=HOR)
+MAX_GAP = typer.Option(1.0, help="longest IMU dropout (s) to interpolate across", rich_help_panel=HOR)
+ROLL_OFFSET = typer.Option(0.0, help="mounting roll of the camera (deg), subtracted", rich_help_panel=HOR)
+PITCH_OFFSET = typer.Option(0.0, help="mounting pitch of the camera (deg), subtracted", rich_help_panel=HOR)
+OFFSETS = typer.Option(OffsetSource.NONE, help="with --mods-json: the sequence's mounting offsets from the MODS "
+                       "toolkit's table (toolkit) or the dataset's imu_offsets.json (file); none: only "
+                       "--roll-offset/--pitch-offset", rich_help_panel=HOR)
+
+WORKERS = typer.Option(2, min=1, help="processes scoring frames in parallel")  # of `wasr demo` and `wasr evaluate`
+
+
+def angle_options(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap, roll_offset,
+                  pitch_offset, offsets):
+    """The angle options as the library takes them."""
+    from ..data.horizon_masks import AngleOptions
+
+    return AngleOptions(imu_log, mods_json, sequence, roll, pitch, imu_units.value, clock_offset, max_gap,
+                        roll_offset, pitch_offset, offsets.value)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480), width first."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        width = height = 0
+    if width <= 0 or height <= 0:
+        raise InputError(f"--size {text!r}: give the size as WIDTHxHEIGHT of positive whole numbers, e.g. 512x384")
+    return width, height
+
+
+@contextmanager
+def progress_bar(description: str):
+    """A transient progress bar; yields the ``progress(done, total)`` callback the library calls."""
+    from rich.progress import Progress
+
+    with Progress(transient=True) as bar:
+        task = bar.add_task(description, total=None)
+        yield lambda done, total: bar.update(task, completed=done, total=total or None)
+
+

@@ -1,0 +1,117 @@
+"""`wasr predict`: the options, grouped in panels, become a PredictSpec; the library runs it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..evaluation.options import OffsetSource
+from .app import app
+from .options import (BAG, CALIB, CLOCK_OFFSET, FRAME_TIMES, HOR, IMU_LOG, IMU_UNITS, MAX_GAP, MOD, MODS_JSON, OFFSETS,
+                      OUT, PITCH, PITCH_OFFSET, ROLL, ROLL_OFFSET, RUN, SEQUENCE, SRC, Backend, Device, MaskColours,
+                      SourceLayout, Units, angle_options, parse_size, progress_bar)
+
+
+@app.command()
+def predict(
+    source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, a camera (0, "
+                                 "/dev/video0), a stream URL (rtsp://, http://), a ROS 2 bag (.mcap, .db3), or a "
+                                 "MODS folder"),
+    source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
+                                               "SOURCE is a MODS folder; write what `wasr evaluate` reads",
+                                               rich_help_panel=SRC),
+    stride: int = typer.Option(1, min=1, help="keep every N-th frame of the source", rich_help_panel=SRC),
+    max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (a live source runs "
+                                             "until Ctrl-C otherwise)", rich_help_panel=SRC),
+    weights: Optional[str] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors), or "
+                                          "'published' (the card's released weights, with --model)",
+                                          rich_help_panel=MOD),
+    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)",
+                                        rich_help_panel=MOD),
+    random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)",
+                                        rich_help_panel=MOD),
+    backend: Backend = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is "
+                                    "float32 PyTorch), measured once per machine and model and cached",
+                                    rich_help_panel=MOD),
+    device: Device = typer.Option(Device.auto, help="where the network runs (auto: cuda when there is one)",
+                                  rich_help_panel=MOD),
+    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)",
+                                       rich_help_panel=MOD),
+    quantized: Optional[Path] = typer.Option(None, help="an int8 model `wasr quantize` wrote (its .xml), run by "
+                                             "openvino-int8 (--backend auto or openvino-int8)", rich_help_panel=MOD),
+    imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)",
+                                           rich_help_panel=HOR),
+    calib: Optional[Path] = CALIB,
+    imu_log: Optional[Path] = IMU_LOG,
+    mods_json: Optional[Path] = MODS_JSON,
+    sequence: Optional[str] = SEQUENCE,
+    roll: Optional[float] = ROLL,
+    pitch: Optional[float] = PITCH,
+    imu_units: Units = IMU_UNITS,
+    clock_offset: float = CLOCK_OFFSET,
+    frame_times: Optional[Path] = FRAME_TIMES,
+    max_gap: float = MAX_GAP,
+    roll_offset: float = ROLL_OFFSET,
+    pitch_offset: float = PITCH_OFFSET,
+    offsets: OffsetSource = OFFSETS,
+    camera_height: Optional[float] = typer.Option(None, help="the camera's height above the water (m): with the "
+                                                  "angles and --calib, obstacles in detections.jsonl get range_m, "
+                                                  "bearing_deg, range_error_m, the water edge edge_distance_m",
+                                                  rich_help_panel=HOR),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder; its tree mirrors SOURCE", rich_help_panel=OUT),
+    palette: MaskColours = typer.Option(MaskColours.lars, help="mask colours, or labels (class ids)",
+                                        rich_help_panel=OUT),
+    overlay: bool = typer.Option(False, help="also write overlays (water tinted, edge pink, boxes yellow)",
+                                 rich_help_panel=OUT),
+    masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)",
+                               rich_help_panel=OUT),
+    image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic",
+                                              rich_help_panel=BAG),
+    imu_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Imu topic (horizons from its "
+                                            "orientation at each image's stamp)", rich_help_panel=BAG),
+    camera_info_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/CameraInfo topic (or --calib)",
+                                                    rich_help_panel=BAG),
+    imu_rotation: str = typer.Option("0,0,0,1", help="bag: quaternion x,y,z,w of the IMU frame in the camera's "
+                                     "body frame (x forward, y left, z up); identity: the IMU's axes are the "
+                                     "camera's", rich_help_panel=BAG),
+    overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
+                                   "--out (only files wasr wrote are removed)", rich_help_panel=RUN),
+    max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
+                                             "(default 64,000,000)", rich_help_panel=RUN),
+) -> None:
+    """Segment frames and write masks, overlays and detections (detections.jsonl).
+
+    A rerun into the same --out with the same settings continues where the last one stopped.
+    Ctrl-C finishes the frame in hand and closes every output (how a camera or stream run ends).
+    """
+    from ..inference.detector import Detector
+    from ..inference.predict import predict as run_predict, prepare
+    from ..inference.runs import process_age
+    from ..inference.spec import PredictSpec
+    from ..models import get_config
+    from ..models.resolve import model_to_run
+
+    name = model_to_run(weights, model, random_weights)
+    spec = PredictSpec.from_options(
+        source, out, imu_dir=imu_dir, calib=calib, camera_height=camera_height, frame_times=frame_times,
+        angles=angle_options(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap,
+                             roll_offset, pitch_offset, offsets), image_topic=image_topic, imu_topic=imu_topic,
+        camera_info_topic=camera_info_topic, imu_rotation=imu_rotation, stride=stride, max_frames=max_frames,
+        palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
+        max_pixels=max_pixels)
+    opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
+    detector = Detector(name, weights, backend=backend.value, device=device.value,
+                        size=parse_size(size) if size else None, quantized=quantized)
+    if detector.trials:
+        cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
+        typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
+    with progress_bar(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else "")) as progress:
+        run = run_predict(detector, spec, progress, opened)
+    lines, problems, code = run.summary(out, detector.backend, process_age(), opened.resume)
+    typer.echo("\n".join(lines))
+    for problem in problems:
+        typer.secho(problem, fg=typer.colors.YELLOW, err=True)
+    if code:
+        raise typer.Exit(code=code)
