@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..data.frames import Selection
+from ..data.rosbag import is_bag
 from ..errors import InputError
 from .horizons import HorizonSource
 
@@ -55,6 +56,8 @@ class PredictSpec:
             raise InputError(f"palette {self.palette!r}: choose one of {', '.join(PALETTES)}")
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
+        if self.bag is not None and not is_bag(self.source):
+            raise InputError(f"bag options are for ROS 2 bags (.mcap, .db3); {self.source} is not one")
 
     @property
     def own_folders(self) -> tuple:
@@ -71,7 +74,6 @@ class PredictSpec:
         ``options``: the spec's other fields.  Options that do not apply to the source are refused."""
         from ..data.frames import read_frame_times
         from ..data.horizon_masks import AngleOptions
-        from ..data.rosbag import is_bag
 
         angles = angles or AngleOptions()
         mods = options.get("layout") == "mods"

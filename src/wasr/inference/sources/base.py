@@ -6,8 +6,9 @@ SOURCES: list[type] = []
 
 
 def register_source(cls):
-    """Class decorator: ask ``cls`` (after the sources registered before it) whether it reads a spec."""
-    SOURCES.append(cls)
+    """Class decorator: ask ``cls`` whether it reads a spec before the sources registered before it (so that
+    a source added later may claim what a shipped one would otherwise take)."""
+    SOURCES.insert(0, cls)
     return cls
 
 
