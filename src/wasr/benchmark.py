@@ -25,8 +25,11 @@ import numpy as np
 import torch
 
 from .data.synthetic import generate_scenes
+from .errors import MissingPackage
+from .inference import registry
+from .inference.auto import generated_probes, latencies, outputs
 from .inference.detector import Detector
-from .models import Preprocess, build_model, save_weights
+from .models import Preprocess, build_model, get_config, save_weights
 from .training.losses import focal_loss
 
 
@@ -101,7 +104,7 @@ def run_benchmark(model: str, size: tuple[int, int] | None = None, backends=("to
                   repeats: int = 5, weights=None, fit_steps: int = 0,
                   frames: int = 2) -> tuple[int, dict, list[BackendResult]]:
     """(MACs per frame, {"fp32": GFLOP/s, "bf16": GFLOP/s}, one result per backend) at ``size`` (None: the
-    card's working size); agreement on ``frames`` scenes."""
+    card's working size); agreement on ``frames`` probe frames (:func:`~.inference.auto.generated_probes`)."""
     import tempfile
     from pathlib import Path
 
@@ -117,21 +120,36 @@ def _run(model, size, backends, repeats, weights, frames):
     rates = {"fp32": matmul_rate(torch.float32), "bf16": matmul_rate(torch.bfloat16)}
     detector = Detector(model, weights, backend=backends[0], size=size)
     macs = count_macs(detector.net, detector.size)
-    inputs = detector.probe_inputs(frames)
-    logits = {b: np.stack([detector.logits(*i, backend=b) for i in inputs]) for b in backends}
-    times = {b: [] for b in backends}
-    for _ in range(repeats):  # round-robin, so that a busy machine slows every backend alike
-        for backend in backends:
-            start = time.perf_counter()
-            detector.logits(*inputs[0], backend=backend)
-            times[backend].append(time.perf_counter() - start)
+    inputs = generated_probes(detector.preprocess, frames)
+    logits = {b: outputs(detector.runner(b), inputs) for b in backends}
+    times = latencies({b: detector.runner(b) for b in backends}, *inputs[0], repeats)
     reference = logits[backends[0]]
     results = []
     for backend in backends:
-        median = statistics.median(times[backend])
-        rate = rates["bf16" if backend.endswith("bf16") else "fp32"]
+        median = times[backend]
+        rate = rates["bf16" if registry.SPECS[backend].precision == "bf16" else "fp32"]
         results.append(BackendResult(
             backend, median, 1 / median, 2 * macs / median / 1e9, 2 * macs / median / 1e9 / rate,
             float((logits[backend].argmax(2) == reference.argmax(2)).mean()),
             float(np.abs(logits[backend] - reference).max() / max(np.abs(reference).max(), 1e-12))))
     return macs, rates, results
+
+
+def benchmark_lines(model: str = "wasr_resnet18_imu", size: tuple[int, int] | None = None, backends=None,
+                    repeats: int = 5, weights=None, fit_steps: int = 0) -> list[str]:
+    """``wasr benchmark``: :func:`run_benchmark` of ``backends`` (None: every one installed for the CPU; a
+    missing package is refused first) as the lines of its table, the first backend the reference."""
+    backends = tuple(backends or registry.available_backends("cpu"))
+    if problems := [reason for reason in (registry.spec(b).missing() for b in backends) if reason]:
+        raise MissingPackage("; ".join(problems))
+    width, height = get_config(model).working_size(size)
+    macs, rates, results = run_benchmark(model, (width, height), backends, repeats, weights, fit_steps)
+    lines = [f"weights: seeded random, fitted to generated scenes for {fit_steps} steps"] if fit_steps and not weights \
+        else []
+    lines += [f"{model} at {width}x{height}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} "
+              f"GFLOP/s, bf16 {rates['bf16']:.0f} GFLOP/s",
+              f"{'backend':<14}{'median ms':>10}{'fps':>8}{'GFLOP/s':>9}{'of matmul':>11}{'argmax':>9}{'rel err':>10}"
+              f"{'speed-up':>10}"]
+    base = results[0].median_s
+    return lines + [f"{r.backend:<14}{r.median_s * 1000:>10.1f}{r.fps:>8.2f}{r.gflops:>9.1f}{r.share_of_matmul:>11.0%}"
+                    f"{r.agreement:>9.2%}{r.relative_error:>10.1e}{base / r.median_s:>9.2f}x" for r in results]

@@ -10,8 +10,8 @@ from typing import Optional
 import typer
 from typer.core import TyperGroup
 
-from .errors import InputError, MissingPackage
-from .inference import BACKENDS
+from .errors import InputError
+from .inference.registry import SPECS
 from .evaluation.options import OffsetSource, Palette, Protocol
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
@@ -41,9 +41,9 @@ MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
 SourceLayout = _choices("SourceLayout", ("tree", "mods"))
 SynthLayout = _choices("SynthLayout", ("mastr", "mods", "lars", "video", "rosbag"))
 Units = _choices("Units", ("deg", "rad"))
-Backend = _choices("Backend", ("auto", *BACKENDS))
+Backend = _choices("Backend", ("auto", *SPECS))
 Device = _choices("Device", ("auto", "cpu", "cuda"))
-Runtime = _choices("Runtime", BACKENDS)
+Runtime = _choices("Runtime", SPECS)
 
 
 def _version(show: bool) -> None:
@@ -603,35 +603,13 @@ def quantize(
 ) -> None:
     """Quantize a model to int8 (OpenVINO IR) for the openvino-int8 backend, and record its calibration
     frames, agreement with float32 and latency beside it (a .json)."""
-    from .inference.detector import AGREEMENT_FRAMES, AGREEMENT_NEEDED, Detector
-    from .inference.quantize import calibration_frames, generated_calibration, quantized_paths
-    from .models import get_config
+    from .inference.quantize import quantize_model
 
-    name = _model_to_run(weights, model, random_weights)
-    xml = quantized_paths(out, name)[0]  # a bad name is refused before the (slow) work
-    if not overwrite and (there := [p.name for p in quantized_paths(xml, name) if p.exists()]):
-        raise InputError(f"{xml}: a quantized model is already there ({', '.join(there)}); give --overwrite to "
-                         "replace it, or another --out")
-    config = get_config(name)
-    if frames is None and imu_dir is not None:
-        raise InputError("--imu-dir gives the horizon masks of --frames: give --frames too")
-    working = parse_size(size) if size else config.size
-    calibration = (calibration_frames(frames, imu_dir, count, config.imu) if frames is not None
-                   else generated_calibration(working, count, config.imu))
-    detector = Detector(name, weights, backend="openvino-int8", size=working, calibration=calibration,
-                        min_agreement=min_agreement)
-    xml, record = detector.save_quantized(xml)
-    latency = record["latency_s"]
-    typer.echo(f"wrote {xml} (+ .bin, .json): {name} at {working[0]}x{working[1]}, calibrated on {len(calibration)} "
-               f"frames; argmax agreement with float32 {record['agreement']:.2%} (on {AGREEMENT_FRAMES} generated "
-               "scenes); " + ", ".join(f"{b} {s * 1000:.0f} ms" for b, s in latency.items()))
-    if min_agreement is not None and record["agreement"] < min_agreement:
-        typer.secho(f"warning: the {min_agreement:.2%} asked was reached on the calibration frames only; on the "
-                    f"generated scenes int8 agrees {record['agreement']:.2%} (calibrate on more frames like yours)",
-                    fg=typer.colors.YELLOW, err=True)
-    if record["agreement"] < AGREEMENT_NEEDED:
-        typer.secho(f"warning: agreement below {AGREEMENT_NEEDED:.1%}: backend auto would not choose it",
-                    fg=typer.colors.YELLOW, err=True)
+    report = quantize_model(_model_to_run(weights, model, random_weights), out, weights,
+                            parse_size(size) if size else None, frames, imu_dir, count, min_agreement, overwrite)
+    typer.echo(report.summary())
+    for warning in report.warnings():
+        typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)
 
 
 @app.command()
@@ -646,32 +624,15 @@ def benchmark(
                                                  "scenes for this many steps"),
 ) -> None:
     """Latency, fps, GFLOP/s and agreement with float32 of each backend on this machine."""
-    import torch
+    from .benchmark import benchmark_lines
 
-    from .inference.backends import available_backends, missing
-    from .benchmark import run_benchmark
-    from .models import get_config
-
-    backends = tuple(b.value for b in backend) if backend else available_backends(torch.device("cpu"))
     try:
-        problems = [reason for reason in map(missing, backends) if reason]
-        if problems:
-            raise MissingPackage("; ".join(problems))
-        working = parse_size(size) if size else get_config(model).size
-        macs, rates, results = run_benchmark(model, working, backends, repeats,
-                                             str(weights) if weights else None, fit_steps)
+        lines = benchmark_lines(model, parse_size(size) if size else None, [b.value for b in backend or ()], repeats,
+                                str(weights) if weights else None, fit_steps)
     except (ValueError, ImportError) as e:
         _fail(e)
-    if fit_steps and not weights:
-        typer.echo(f"weights: seeded random, fitted to generated scenes for {fit_steps} steps")
-    typer.echo(f"{model} at {working[0]}x{working[1]}: {macs / 1e9:.2f} GMAC per frame; matmul here: fp32 {rates['fp32']:.0f} GFLOP/s, "
-               f"bf16 {rates['bf16']:.0f} GFLOP/s")
-    typer.echo(f"{'backend':<14}{'median ms':>10}{'fps':>8}{'GFLOP/s':>9}{'of matmul':>11}{'argmax':>9}{'rel err':>10}"
-               f"{'speed-up':>10}")
-    base = results[0].median_s
-    for r in results:
-        typer.echo(f"{r.backend:<14}{r.median_s * 1000:>10.1f}{r.fps:>8.2f}{r.gflops:>9.1f}{r.share_of_matmul:>11.0%}"
-                   f"{r.agreement:>9.2%}{r.relative_error:>10.1e}{base / r.median_s:>9.2f}x")
+    for line in lines:
+        typer.echo(line)
 
 
 def main() -> None:

@@ -1,7 +1,11 @@
 """Inference backends: one built network run by PyTorch, ONNX Runtime or OpenVINO.
 
-Every backend maps a normalised B x 3 x H x W batch (and, for models with IMU input, a
-B x H x W horizon mask) at the working size to the float32 logits, NumPy arrays in and out:
+:class:`Network` is a registered model at a working size as the backends get it; the rows of
+:data:`.registry.SPECS` build their runners from it.  Every runner is one call,
+``runner(x, imu=None, state=None) -> (logits, state)``: a normalised B x 3 x H x W batch (and, for
+models with IMU input, a B x H x W horizon mask) at the working size to the float32 logits, NumPy
+arrays in and out, with a stateful (temporal) model's state from the previous frame in (None: the
+sequence starts here) and for the next frame out (None for other models):
 
 - ``torch``: float32 eager PyTorch, the reference;
 - ``torch-bf16``: bfloat16 autocast with channels-last memory (AMX CPUs, GPUs);
@@ -9,62 +13,85 @@ B x H x W horizon mask) at the working size to the float32 logits, NumPy arrays 
   parity check), CPU, float32;
 - ``openvino`` / ``openvino-bf16``: the network converted by OpenVINO's PyTorch frontend
   and compiled for the CPU with the float32 or the bfloat16 inference-precision hint;
-- ``openvino-int8``: that conversion quantized to int8 (:mod:`.quantize`), in memory or read
-  from a file ``wasr quantize`` wrote, compiled with the float32 hint (the layers left
-  float stay float32).
+- ``openvino-int8``: that conversion quantized to int8 (:mod:`.quantize`), compiled with the
+  float32 hint (the layers left float stay float32).
 
 ONNX Runtime, OpenVINO and NNCF are optional (``pip install 'wasr[onnx]'`` / ``'wasr[openvino]'``
-/ ``'wasr[int8]'``) and run on the CPU only.  They get the network as a function that builds
-it, called only when a conversion has to be made: one that was kept (:mod:`.backend_cache`)
-runs without PyTorch.
-
-Temporal models (a card with ``context``, WaSR-T) run on the backends of ``TEMPORAL``: each
-has ``step(x, memory)`` -> ``(logits, memory)``, one frame after the other with the
-sequence's memory (None: the sequence starts here); called like the others, they see the
-frame as a sequence's first.  OpenVINO does not run them.
+/ ``'wasr[int8]'``) and run on the CPU only.  The network is built (PyTorch imported) only when
+a conversion has to be made: one that was kept (:mod:`.backend_cache`) runs without PyTorch.
+OpenVINO does not run stateful models.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import sys
 import tempfile
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from . import BACKENDS
-
-_NEEDS = {"onnxruntime": (("onnxruntime", "onnx"), "onnx"),  # backend: (modules, extra)
-          "openvino": (("openvino",), "openvino"), "openvino-bf16": (("openvino",), "openvino"),
-          "openvino-int8": (("openvino", "nncf"), "int8")}
+from ..files import sha256
+from ..models.preprocess import Preprocess
+from ..models.registry import weights_file
+from . import backend_cache, registry
 
 
-def missing(backend: str) -> str | None:
-    """Why ``backend`` cannot run here (a sentence naming the extra to install), or None."""
-    if backend not in BACKENDS:
-        raise InputError(f"backend must be one of {', '.join(BACKENDS)} or auto, got {backend!r}")
-    modules, extra = _NEEDS.get(backend, ((), None))
-    absent = [m for m in modules if importlib.util.find_spec(m) is None]
-    if absent:
-        return f"backend {backend!r} needs {', '.join(absent)}: pip install 'wasr[{extra}]'"
-    return None
+class Network:
+    """A registered model (``config``, its card) at the working ``size`` on ``device``, as the backends
+    run it: the PyTorch network built with ``weights`` on first use (None: random weights, the same
+    seeded draw every time), its conversions kept in the cache for a weights file, one runner per
+    backend (:meth:`runner`).  ``int8``: what ``openvino-int8`` runs (:class:`.quantize.Int8`)."""
 
+    def __init__(self, config, size, device: str, weights=None):
+        self.config, self.device, self.int8 = config, device, None
+        self.preprocess = Preprocess(config, size)  # a size that cannot work is refused first
+        self.size = self.preprocess.size
+        self._given_weights, self._net, self._digest, self._openvino = weights, None, None, None
+        self.weights = Path(weights_file(config.name, weights)) if weights is not None else None
+        self.runners: dict = {}
 
-TEMPORAL = ("torch", "torch-bf16", "onnxruntime")  # the backends that run temporal models
-GPU_BACKENDS = ("torch", "torch-bf16")  # the others run on the CPU only
+    @property
+    def net(self):
+        """The network (PyTorch), built with the weights on first use."""
+        if self._net is None:
+            import torch
 
+            from ..models.building import build_model
 
-def available_backends(device: str, temporal: bool = False) -> tuple[str, ...]:
-    """The backends that can run on ``device`` (``"cpu"``, ``"cuda:0"`` ...) with the packages installed
-    here (``temporal``: that run temporal models)."""
-    if str(device) != "cpu":
-        return GPU_BACKENDS
-    return tuple(b for b in BACKENDS if missing(b) is None and (b in TEMPORAL or not temporal))
+            with torch.random.fork_rng(devices=[]):  # random weights are one seeded draw: a rerun gives the same
+                torch.manual_seed(0)
+                self._net = build_model(self.config.name, weights=self._given_weights).eval().to(self.device)
+        return self._net
+
+    @property
+    def weights_digest(self) -> str | None:
+        """SHA-256 of the weights file (None for random weights), computed once."""
+        if self._digest is None and self.weights is not None:
+            self._digest = sha256(self.weights)
+        return self._digest
+
+    def converted(self, suffix: str) -> Path | None:
+        """Where this network's conversion for ONNX Runtime (``.onnx``) or OpenVINO (``.xml``) is kept."""
+        return backend_cache.converted_file(self.config.name, self.weights_digest, self.size, suffix)
+
+    def openvino(self):
+        """The network converted by OpenVINO (float32), made once (:func:`openvino_model`)."""
+        if self._openvino is None:
+            self._openvino = openvino_model(lambda: self.net, self.size, self.converted(".xml"))
+        return self._openvino
+
+    def runner(self, backend: str):
+        """The runner of ``backend`` (a row of :data:`.registry.SPECS`), built on first use."""
+        if backend not in self.runners:
+            self.runners[backend] = registry.spec(backend).build(self)
+        return self.runners[backend]
+
+    def keep(self, *backends: str) -> None:
+        """Free the runners (and the in-memory conversion) of the other backends."""
+        self.runners = {b: run for b, run in self.runners.items() if b in backends}
+        self._openvino = None
 
 
 def native_bf16() -> bool:
@@ -89,34 +116,26 @@ def gpu_possible() -> bool:
 class TorchBackend:
     """The network run by PyTorch on its own device (float32, or bfloat16 autocast channels-last)."""
 
-    def __init__(self, net, bf16: bool = False):
+    def __init__(self, network: Network, spec):
         from ..models.memory_format import channels_last
 
-        self.net, self.bf16 = net, bf16
-        self.device = next(net.parameters()).device
-        if bf16:
-            channels_last(net)
+        self.net, self.bf16 = network.net, spec.precision == "bf16"
+        self.device = next(self.net.parameters()).device
+        if self.bf16:
+            channels_last(self.net)
 
-    def _run(self, forward, x: np.ndarray, *rest):
+    def __call__(self, x: np.ndarray, imu: np.ndarray | None = None, state=None):
         import torch
 
         x = torch.from_numpy(x).to(self.device)
+        imu = None if imu is None else torch.from_numpy(imu).to(self.device)
         with torch.inference_mode():
             if not self.bf16:
-                return forward(x, *rest)
-            with torch.autocast(self.device.type, dtype=torch.bfloat16):
-                return forward(x.contiguous(memory_format=torch.channels_last), *rest)
-
-    def __call__(self, x: np.ndarray, imu: np.ndarray | None) -> np.ndarray:
-        import torch
-
-        imu = None if imu is None else torch.from_numpy(imu).to(self.device)
-        return self._run(self.net, x, imu)["logits"].float().cpu().numpy()
-
-    def step(self, x: np.ndarray, memory):
-        """A temporal model's logits of one frame, and its memory (a tensor) for the next."""
-        out = self._run(self.net.step, x, memory)
-        return out["logits"].float().cpu().numpy(), out["memory"]
+                out = self.net(x, imu, state)
+            else:
+                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                    out = self.net(x.contiguous(memory_format=torch.channels_last), imu, state)
+        return out["logits"].float().cpu().numpy(), out["state"]
 
 
 def feeds(x: np.ndarray, imu: np.ndarray | None) -> list[np.ndarray]:
@@ -127,19 +146,19 @@ def feeds(x: np.ndarray, imu: np.ndarray | None) -> list[np.ndarray]:
 class OnnxRuntimeBackend:
     """The network exported to ONNX, run by ONNX Runtime on the CPU.
 
-    ``network()`` builds the network (PyTorch), called when there is no export to load or the
-    model is temporal (its memory's shape).  ``path``: where the export is kept
-    (:mod:`.backend_cache`): loaded when it is there, else written there; None: a temporary
-    file.  The export is not checked here:
-    ``backend="auto"`` measures every backend's agreement with float32 PyTorch itself, and
-    ``wasr export`` checks the files it writes.
+    The export is loaded from the network's conversion in the cache when it is there, else
+    written there (a temporary file for random weights); the network (PyTorch) is built only to
+    export it.  The export is not checked here: ``backend="auto"`` measures every backend's
+    agreement with float32 PyTorch itself, and ``wasr export`` checks the files it writes.  A
+    stateful model's export takes its state as ``memory`` with ``start`` (:mod:`.export`).
     """
 
-    def __init__(self, network: Callable, size: tuple[int, int], path: Path | None = None, temporal: bool = False):
+    def __init__(self, network: Network, spec):
         import onnxruntime as ort
 
         options = ort.SessionOptions()
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")  # idle threads leave the cores
+        path = network.converted(".onnx")
         if path is not None:
             try:
                 self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
@@ -147,32 +166,29 @@ class OnnxRuntimeBackend:
                 from .export import write_onnx
 
                 path.parent.mkdir(parents=True, exist_ok=True)
-                write_onnx(network(), path, size)
+                write_onnx(network.net, path, network.size)
                 self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         else:
             from .export import write_onnx
 
             with tempfile.TemporaryDirectory() as folder:
-                written, _ = write_onnx(network(), Path(folder) / "model.onnx", size)
+                written, _ = write_onnx(network.net, Path(folder) / "model.onnx", network.size)
                 self.session = ort.InferenceSession(str(written), options, providers=["CPUExecutionProvider"])
-        self.names = [i.name for i in self.session.get_inputs()]
-        self.memory_shape = network().memory_shape if temporal else None
+        inputs = self.session.get_inputs()
+        self.names = [i.name for i in inputs]
+        self.memory_shape = tuple(inputs[1].shape[1:]) if network.config.stateful else None
 
-    def __call__(self, x: np.ndarray, imu: np.ndarray | None) -> np.ndarray:
-        if self.memory_shape is not None:
-            return self.step(x, None)[0]
-        return self.session.run(None, dict(zip(self.names, feeds(x, imu))))[0]
-
-    def step(self, x: np.ndarray, memory: np.ndarray | None):
-        """A temporal model's logits of one frame, and its memory for the next (the exported step)."""
-        start = memory is None
+    def __call__(self, x: np.ndarray, imu: np.ndarray | None = None, state: np.ndarray | None = None):
+        if self.memory_shape is None:
+            return self.session.run(None, dict(zip(self.names, feeds(x, imu))))[0], None
+        start = state is None
         if start:
-            memory = np.zeros(self.memory_shape(x.shape[0], *x.shape[2:]), np.float32)
-        logits, memory = self.session.run(None, {"image": x, "memory": memory, "start": np.full(x.shape[0], start)})
-        return logits, memory
+            state = np.zeros((x.shape[0], *self.memory_shape), np.float32)
+        logits, state = self.session.run(None, {"image": x, "memory": state, "start": np.full(x.shape[0], start)})
+        return logits, state
 
 
-def openvino_model(network: Callable, size: tuple[int, int], path: Path | None = None):
+def openvino_model(network, size: tuple[int, int], path: Path | None = None):
     """The network ``network()`` builds, converted by OpenVINO's PyTorch frontend: dynamic batch, fixed
     working size.
 
@@ -189,14 +205,14 @@ def openvino_model(network: Callable, size: tuple[int, int], path: Path | None =
             pass
     import torch
 
-    from .export import LogitsOnly, example_inputs
+    from .export import example_inputs, traced
 
     net = network()
     w, h = size
     shapes = [ov.PartialShape([-1, 3, h, w])] + ([ov.PartialShape([-1, h, w])] if net.config.imu else [])
     with torch.no_grad(), warnings.catch_warnings():  # the tracer notes the (static) shape checks
         warnings.simplefilter("ignore")
-        model = ov.convert_model(LogitsOnly(net).eval(), example_input=example_inputs(net, size), input=shapes)
+        model = ov.convert_model(traced(net), example_input=example_inputs(net, size), input=shapes)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_name(f".{path.stem}.tmp-{os.getpid()}.xml")
@@ -220,5 +236,10 @@ class OpenVINOBackend:
                                                                 "PERFORMANCE_HINT": "LATENCY"})
         self.request = self.compiled.create_infer_request()
 
-    def __call__(self, x: np.ndarray, imu: np.ndarray | None) -> np.ndarray:
-        return self.request.infer(feeds(x, imu))[0].copy()
+    def __call__(self, x: np.ndarray, imu: np.ndarray | None = None, state=None):
+        return self.request.infer(feeds(x, imu))[0].copy(), None
+
+
+def openvino_backend(network: Network, spec) -> OpenVINOBackend:
+    """The ``openvino`` and ``openvino-bf16`` runner: the network's OpenVINO conversion at the spec's precision."""
+    return OpenVINOBackend(network.openvino(), "bf16" if spec.precision == "bf16" else "f32")

@@ -40,27 +40,20 @@ class ExportReport:
     checked_on: str = "a generated scene"
 
 
-class LogitsOnly(torch.nn.Module):
-    """The network's logits alone (what export and conversion trace)."""
+class Traced(torch.nn.Module):
+    """What export and conversion trace: ``(image[, imu_mask]) -> logits``, or a stateful model's
+    ``(image, memory, start) -> (logits, next_memory)``, its state explicit."""
 
     def __init__(self, net):
         super().__init__()
         self.net = net
 
-    def forward(self, image, imu_mask=None):
-        return self.net(image, imu_mask)["logits"]
-
-
-class SequentialStep(torch.nn.Module):
-    """A temporal model's step with its memory as explicit inputs and outputs (what export traces)."""
-
-    def __init__(self, net):
-        super().__init__()
-        self.net = net
-
-    def forward(self, image, memory, start):
-        out = self.net.step(image, memory, start)
-        return out["logits"], out["memory"]
+    def forward(self, image, *inputs):
+        if not self.net.config.stateful:
+            return self.net(image, *inputs)["logits"]
+        memory, start = inputs
+        out = self.net(image, None, memory, start=start)
+        return out["logits"], out["state"]
 
 
 def example_inputs(net, size: tuple[int, int] | None = None, batch: int = 1, seed: int = 0) -> tuple[torch.Tensor, ...]:
@@ -70,15 +63,15 @@ def example_inputs(net, size: tuple[int, int] | None = None, batch: int = 1, see
     preprocess = Preprocess(net.config, size)
     frames = list(generate_scenes(seed, batch, preprocess.size))
     image, imu = preprocess([f.image for f in frames], [f.horizon for f in frames])
-    if net.config.context:
+    if net.config.stateful:
         memory = torch.zeros(net.memory_shape(batch, *image.shape[2:]))
         return image, memory, torch.ones(batch, dtype=torch.bool)
     return (image,) if imu is None else (image, imu.float())
 
 
 def traced(net) -> torch.nn.Module:
-    """What export and conversion trace: the logits alone, or a temporal model's step."""
-    return (SequentialStep if net.config.context else LogitsOnly)(net).eval()
+    """:class:`Traced` of ``net``, in eval mode."""
+    return Traced(net).eval()
 
 
 def onnx_path(out, model: str) -> Path:
@@ -118,7 +111,7 @@ def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, 
     """Export a built network (its current weights) to ``path``, atomically; return the path and
     the example inputs it was traced with."""
     args = example_inputs(net, size)
-    temporal = bool(net.config.context)
+    temporal = net.config.stateful
     imu = args[1] if len(args) > 1 and not temporal else None
     names = ["image", "memory", "start"] if temporal else ["image", "imu_mask"][:len(args)]
     outputs = ["logits", "next_memory"] if temporal else ["logits"]
@@ -155,14 +148,14 @@ def export_network(net: torch.nn.Module, path, size: tuple[int, int] | None = No
 
     path, args = write_onnx(net, path, size, dynamic_size, opset)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    if net.config.context:
+    if net.config.stateful:
         onnx_logits, reference = _sequence_outputs(net, session, args, size)
         checked = f"a sequence of {len(reference)} generated frames, the memory fed back"
     else:
         checked = ExportReport.checked_on
         onnx_logits = session.run(None, {i.name: a.numpy() for i, a in zip(session.get_inputs(), args)})[0]
         with torch.inference_mode():
-            reference = LogitsOnly(net).eval()(*args).numpy()
+            reference = traced(net)(*args).numpy()
     error = float(np.abs(onnx_logits - reference).max() / max(np.abs(reference).max(), 1e-12))
     agreement = float((onnx_logits.argmax(1) == reference.argmax(1)).mean())
     return ExportReport(path, error, agreement, checked)
@@ -178,8 +171,8 @@ def _sequence_outputs(net, session, args, size) -> tuple[np.ndarray, np.ndarray]
         logits, onnx_memory = session.run(None, {"image": frame.numpy(), "memory": onnx_memory,
                                                  "start": np.full(frame.shape[0], index == 0)})
         with torch.inference_mode():
-            out = net.eval().step(frame, torch_memory)
-        torch_memory = out["memory"]
+            out = net.eval()(frame, None, torch_memory)
+        torch_memory = out["state"]
         onnx_logits.append(logits)
         reference.append(out["logits"].numpy())
     return np.concatenate(onnx_logits), np.concatenate(reference)

@@ -17,10 +17,16 @@ agreement asked for, the convolutions left float32, the agreement with float32 a
 measured when it was made, and the digests of the IR files.
 :func:`read_quantized` refuses a file made for another model, size or weights, and IR files
 that are not the ones the record names.
+
+What ``openvino-int8`` runs is a network's :class:`Int8` (:func:`int8_settings`): a quantized
+model's file, or the frames to quantize on when the backend is first built (:func:`int8_backend`,
+its row in :data:`.registry.SPECS`); :func:`save_quantized` writes what was quantized, and
+:func:`quantize_model` is ``wasr quantize``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -30,9 +36,12 @@ import numpy as np
 
 from ..data.frames import IMAGE_SUFFIXES
 from ..data.synthetic import generate_scenes
-from ..errors import InputError
+from ..errors import InputError, MissingPackage
 from ..files import sha256, write_bytes_atomic
 from ..imageio import read_image, read_mask
+from ..models.registry import get_config
+from . import auto, registry
+from .backends import Network, OpenVINOBackend, feeds
 
 FORMAT = "wasr-int8-openvino/1"
 CALIBRATION_SEED = 7  # generated calibration scenes (others than the agreement is measured on)
@@ -57,8 +66,6 @@ class CalibrationFrame:
 def generated_calibration(size: tuple[int, int], count: int = CALIBRATION_FRAMES,
                           imu: bool = True) -> list[CalibrationFrame]:
     """``count`` generated scenes at ``size`` (seed :data:`CALIBRATION_SEED`)."""
-    import hashlib
-
     return [CalibrationFrame(f"generated/{CALIBRATION_SEED}/{f.name}", hashlib.sha256(f.image.tobytes()).hexdigest(),
                              f.image, f.horizon if imu else None) for f in generate_scenes(CALIBRATION_SEED, count, size)]
 
@@ -237,3 +244,137 @@ def read_quantized(path, record: dict):
             raise InputError(f"{file}: {'missing' if not file.is_file() else 'not the file its record names'} "
                              f"(SHA-256 in {xml.with_suffix('.json').name}); write it again with `wasr quantize`")
     return ov.Core().read_model(str(xml), str(binary))
+
+
+@dataclass
+class Int8:
+    """What ``openvino-int8`` runs for a network: the quantized model at ``path`` (its checked ``record``),
+    or one quantized on ``calibration`` (None: generated scenes) to ``min_agreement`` when first needed;
+    ``model``: the int8 OpenVINO model, once read or made."""
+
+    path: Path | None = None
+    record: dict | None = None
+    calibration: list[CalibrationFrame] | None = None
+    min_agreement: float | None = None
+    model: object = None
+
+    def frames(self, network: Network) -> list[CalibrationFrame]:
+        """The calibration frames (generated scenes at the working size unless given)."""
+        if self.calibration is None:
+            self.calibration = generated_calibration(network.size, imu=network.config.imu)
+        return self.calibration
+
+    def source(self, network: Network) -> str:
+        """What the int8 network is made from, for ``auto``'s cache key: the quantized file's digest, or
+        the calibration frames' digests and the minimum agreement."""
+        if self.record:
+            return self.record["files"]["bin"]
+        records = [f.record() for f in self.frames(network)]
+        return hashlib.sha256(repr((records, self.min_agreement)).encode()).hexdigest()
+
+    def made(self, network: Network):
+        """The int8 model: read from its file, or quantized now (:func:`quantize_network`)."""
+        if self.model is None:
+            p = network.preprocess
+            self.model = (read_quantized(self.path, self.record) if self.path else quantize_network(
+                network.openvino(), [feeds(p.arrays([f.image]), p.masks(None if f.horizon is None else [f.horizon]))
+                                     for f in self.frames(network)], self.min_agreement))
+        return self.model
+
+
+def int8_settings(network: Network, backend: str, quantized=None, calibration=None,
+                  min_agreement: float | None = None) -> Int8 | None:
+    """The :class:`Int8` of ``network`` for ``backend`` (None where no int8 is asked for), refused before anything
+    is converted: a quantized file (reading it needs OpenVINO alone) made for another model, size or weights,
+    settings for another backend, or a file with frames to quantize on."""
+    if (quantized or calibration) and backend not in ("auto", "openvino-int8"):
+        raise InputError(f"a quantized model or calibration frames are for the backend openvino-int8 (or auto), "
+                         f"not {backend!r}")
+    if quantized and calibration:
+        raise InputError("give a quantized model or calibration frames to quantize with, not both")
+    if min_agreement is not None and (quantized or not 0 < min_agreement <= 1):
+        raise InputError(f"min_agreement {min_agreement} is for quantizing (not with a quantized model), "
+                         "a share in (0, 1]")
+    if quantized:
+        if reason := registry.spec("openvino").missing():
+            raise MissingPackage(reason)
+        record = check_record(quantized, network.config.name, network.size, network.weights_digest)
+        return Int8(Path(quantized), record)
+    if calibration or backend == "openvino-int8":
+        return Int8(calibration=calibration, min_agreement=min_agreement)
+    return None
+
+
+def int8_backend(network: Network, spec):
+    """The ``openvino-int8`` runner (its row in :data:`.registry.SPECS`): the network's int8 model compiled."""
+    return OpenVINOBackend(network.int8.made(network), "f32")
+
+
+def save_quantized(network: Network, out, repeats: int = 3) -> tuple[Path, dict]:
+    """Write the int8 model quantized for ``network`` (``out``: a ``.xml`` file or an existing folder) with its
+    record: calibration frames, agreement with float32 and the latency of it and of float32 OpenVINO and
+    PyTorch on this machine (median of ``repeats``, interleaved); returns the ``.xml`` path and the record."""
+    int8 = network.int8
+    if int8 is None or int8.path:
+        raise InputError("save_quantized writes the model quantized for a network: make it with "
+                         "backend='openvino-int8' and no quantized file")
+    quantized_paths(out, network.config.name)  # a bad name is refused before the (slow) timing
+    runners = {b: network.runner(b) for b in ("openvino-int8", "openvino", "torch")}
+    latency = auto.latencies(runners, *auto.generated_probes(network.preprocess, 1)[0], repeats)
+    record = {"model": network.config.name, "size": list(network.size), "weights": network.weights_digest,
+              "calibration": [f.record() for f in int8.calibration], "min_agreement": int8.min_agreement,
+              "float_convolutions": float_convolutions(int8.model),
+              "agreement": auto.measure_agreement(network, "openvino-int8"), "agreement_frames": auto.AGREEMENT_FRAMES,
+              "latency_s": latency, "versions": versions()}
+    return write_quantized(int8.model, out, record)
+
+
+@dataclass
+class QuantizeReport:
+    """What ``wasr quantize`` wrote: the ``.xml`` and its record, and what it says about them."""
+
+    xml: Path
+    record: dict
+    model: str
+    size: tuple[int, int]
+    frames: int  # calibration frames
+    min_agreement: float | None = None
+
+    def summary(self) -> str:
+        return (f"wrote {self.xml} (+ .bin, .json): {self.model} at {self.size[0]}x{self.size[1]}, calibrated on "
+                f"{self.frames} frames; argmax agreement with float32 {self.record['agreement']:.2%} (on "
+                f"{auto.AGREEMENT_FRAMES} generated scenes); "
+                + ", ".join(f"{b} {s * 1000:.0f} ms" for b, s in self.record["latency_s"].items()))
+
+    def warnings(self) -> list[str]:
+        agreement, asked = self.record["agreement"], self.min_agreement
+        found = []
+        if asked is not None and agreement < asked:
+            found.append(f"the {asked:.2%} asked was reached on the calibration frames only; on the generated "
+                         f"scenes int8 agrees {agreement:.2%} (calibrate on more frames like yours)")
+        if agreement < auto.AGREEMENT_NEEDED:
+            found.append(f"agreement below {auto.AGREEMENT_NEEDED:.1%}: backend auto would not choose it")
+        return found
+
+
+def quantize_model(model: str, out, weights=None, size: tuple[int, int] | None = None, frames=None, imu_dir=None,
+                   count: int = CALIBRATION_FRAMES, min_agreement: float | None = None,
+                   overwrite: bool = False) -> QuantizeReport:
+    """``wasr quantize``: quantize ``model`` (with ``weights``; None: random) at ``size`` (None: the card's),
+    calibrated on the first ``count`` images of ``frames`` (their horizon masks in ``imu_dir``; None:
+    generated scenes), and write it to ``out`` (:func:`save_quantized`); a model already there is kept
+    unless ``overwrite``."""
+    config = get_config(model)
+    xml = quantized_paths(out, config.name)[0]  # a bad name is refused before the (slow) work
+    if not overwrite and (there := [p.name for p in quantized_paths(xml, config.name) if p.exists()]):
+        raise InputError(f"{xml}: a quantized model is already there ({', '.join(there)}); give --overwrite to "
+                         "replace it, or another --out")
+    if frames is None and imu_dir is not None:
+        raise InputError("--imu-dir gives the horizon masks of --frames: give --frames too")
+    network = Network(config, size, "cpu", weights)
+    calibration = (calibration_frames(frames, imu_dir, count, config.imu) if frames is not None
+                   else generated_calibration(network.size, count, config.imu))
+    registry.check("openvino-int8", "cpu", config)
+    network.int8 = int8_settings(network, "openvino-int8", calibration=calibration, min_agreement=min_agreement)
+    xml, record = save_quantized(network, xml)
+    return QuantizeReport(xml, record, config.name, network.size, len(calibration), min_agreement)

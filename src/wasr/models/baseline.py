@@ -12,19 +12,19 @@ from .contract import check_image
 class Baseline(nn.Module):
     """An encoder (``self.backbone``) and a head; subclasses define ``decode(image, features)``.
 
-    ``forward(image, imu_mask=None)`` ignores ``imu_mask`` (no baseline fuses IMU data) and
-    returns ``{"logits": ..., "aux": encoder layer3 features}`` (``aux`` where
-    the card says so).
+    ``forward(image, imu_mask=None, state=None)`` ignores ``imu_mask`` (no baseline fuses IMU data)
+    and ``state`` (none is temporal) and returns ``{"logits": ..., "aux": encoder layer3 features,
+    "state": None}`` (``aux`` where the card says so).
     """
 
     def __init__(self, config: ModelCard):
         super().__init__()
         self.config = config
 
-    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None, state=None) -> dict:
         check_image(self.config, image)
         features = self.backbone(image)
-        out = {"logits": self.decode(image, features)}
+        out = {"logits": self.decode(image, features), "state": None}
         if self.config.aux:
             out["aux"] = features["aux"]
         return out

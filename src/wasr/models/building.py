@@ -75,7 +75,7 @@ def load_backbone_weights(backbone: nn.Module, path: str | os.PathLike) -> None:
 
 
 def build_model(name: str, weights: str | os.PathLike | None = None,
-                backbone_weights: str | os.PathLike | None = None) -> nn.Module:
+                backbone_weights: str | os.PathLike | None = None, **options) -> nn.Module:
     """Build a registered model, optionally loading a checkpoint or encoder weights.
 
     ``weights``: a published ``.pth``, a Lightning checkpoint of this project, or a
@@ -84,7 +84,9 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     ``backbone_weights``: ``"imagenet"`` or ``"coco"`` (torchvision's weights API: the
     ImageNet classifier, or the backbone of DeepLabV3 trained on COCO, as the published
     recipe starts), or a local file (a torchvision ResNet/VGG or a DeepLabV3 state dict).
-    The model is returned in train mode, as PyTorch builds it; call ``.eval()`` to predict.
+    ``options``: the builder's own arguments (WaSR-T: ``backbone_grad_steps``); one that is None
+    keeps the builder's default.  The model is returned in train mode, as PyTorch builds it; call
+    ``.eval()`` to predict.
     """
     config = get_config(name)
     if weights is not None and backbone_weights is not None:
@@ -92,7 +94,7 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     coco = backbone_weights == "coco"
     if coco:
         pretrained_weights(config.encoder, "coco", name)  # refused before anything is built
-    model = builder(name)(config, backbone_weights == "imagenet")
+    model = builder(name)(config, backbone_weights == "imagenet", **{k: v for k, v in options.items() if v is not None})
     if coco:
         load_strict(model.backbone, pretrained_state_dict(config.encoder, "coco"),
                     PRETRAINED["coco"][config.encoder], f"the {config.encoder} encoder")

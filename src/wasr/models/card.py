@@ -126,6 +126,17 @@ class ModelCard:
         if problems:
             raise InputError(f"model card {self.name!r}: " + "; ".join(problems))
 
+    # -- inputs -----------------------------------------------------------------------
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """What the network takes beside its state: ``("image",)``, or ``("image", "imu_mask")`` with IMU input."""
+        return ("image", "imu_mask") if self.imu else ("image",)
+
+    @property
+    def stateful(self) -> bool:
+        """Whether the network carries a state from frame to frame (a temporal model: ``context`` past frames)."""
+        return self.context > 0
+
     # -- classes ----------------------------------------------------------------------
     @property
     def class_names(self) -> tuple[str, ...]:

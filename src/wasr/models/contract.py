@@ -1,10 +1,12 @@
 """What every registered network takes and returns, and the input check they share.
 
-``forward(image, imu_mask=None)`` takes a normalised B x 3 x H x W image and, for models
-whose card has ``imu``, a B x H x W horizon mask; others ignore ``imu_mask``. It returns
-``{"logits": B x C x h x w raw logits}`` at the card's ``output_stride`` (the consumers
-upsample bilinearly to the frame), plus ``"aux"``: the encoder features the separation
-loss uses, when the card names them (``card.aux``). Every model keeps its
+``forward(image, imu_mask=None, state=None)`` takes a normalised B x 3 x H x W image and the
+inputs its card names (``card.inputs``): with IMU input a B x H x W horizon mask (others ignore
+``imu_mask``); a stateful model (``card.stateful``) the state of its sequence (None: the sequence
+starts here; others ignore ``state``). It returns ``{"logits": B x C x h x w raw logits}`` at
+the card's ``output_stride`` (the consumers upsample bilinearly to the frame), ``"aux"``: the
+encoder features the separation loss uses, when the card names them (``card.aux``), and
+``"state"``: the state for the sequence's next frame (None for a model without). Every model keeps its
 ImageNet-initialised encoder in ``model.backbone`` (trained at the base learning rate);
 everything else is the head.
 """

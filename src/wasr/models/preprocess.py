@@ -7,6 +7,8 @@ horizon mask (or label map) is resized with nearest-neighbour, so it stays 0/1 (
 ids).  It is computed in NumPy alone (:meth:`Preprocess.arrays`, :meth:`Preprocess.masks`:
 no PyTorch needed), so the training set and the Detector give the same input for the same
 frame; :meth:`Preprocess.images` and :meth:`Preprocess.horizons` are those as tensors.
+:meth:`Preprocess.inputs` builds exactly the inputs the card names (``card.inputs``), and
+:meth:`Preprocess.horizon` a frame's horizon mask where the card takes one (or says it needs it).
 """
 
 from __future__ import annotations
@@ -15,7 +17,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import InputError
+from ..geometry import Calibration, horizon_mask
 from .card import ModelCard
+
+
+def camera_for(calibration, frame_size: tuple[int, int]) -> Calibration:
+    """A calibration (or a bare K) for frames of ``frame_size`` (W, H)."""
+    camera = calibration if isinstance(calibration, Calibration) else Calibration(np.asarray(calibration))
+    return camera.for_size(frame_size) if camera.size else camera
 
 
 class Preprocess:
@@ -60,6 +70,29 @@ class Preprocess:
         if not self.card.imu or masks is None:
             return None
         return np.stack([self.resize_mask(np.asarray(m, np.uint8)) for m in masks])
+
+    def inputs(self, frames: Sequence[np.ndarray], masks: Sequence[np.ndarray] | None = None):
+        """``(x, imu)``: the network's inputs as NumPy arrays, the horizon masks None for a card without IMU input."""
+        return self.arrays(frames), self.masks(masks)
+
+    def horizon(self, frame_size: tuple[int, int], imu_mask=None, roll=None, pitch=None,
+                calibration=None) -> np.ndarray | None:
+        """The 0/1 uint8 horizon mask of a frame of ``frame_size`` (W, H) for a card with IMU input (None for
+        others): ``imu_mask`` as given (the frame's size), or made from ``roll``, ``pitch`` (degrees) and a
+        ``calibration`` (:func:`camera_for`)."""
+        if not self.card.imu:
+            return None
+        if imu_mask is None:
+            if roll is None or pitch is None or calibration is None:
+                raise InputError(f"{self.card.name} needs a horizon mask: give imu_mask, or roll, pitch and a "
+                                 f"calibration (or use {self.card.pair!r})")
+            camera = camera_for(calibration, frame_size)
+            imu_mask = horizon_mask(roll, pitch, camera.K, frame_size, camera.dist)
+        imu_mask = np.asarray(imu_mask)
+        if imu_mask.shape != (frame_size[1], frame_size[0]):
+            raise InputError(f"the horizon mask is {imu_mask.shape[1]}x{imu_mask.shape[0]} but the frame is "
+                             f"{frame_size[0]}x{frame_size[1]}")
+        return (imu_mask > 0).astype(np.uint8) if imu_mask.dtype != np.uint8 else np.minimum(imu_mask, 1)
 
     def images(self, frames: Sequence[np.ndarray], device=None):
         """:meth:`arrays` as a torch tensor on ``device``, channels-last in memory (a view of the pixels, as

@@ -14,10 +14,10 @@ from .encoders import ResNetEncoder
 class WaSR(nn.Module):
     """WaSR for one ``ModelCard``.
 
-    ``forward(image, imu_mask=None)`` takes a normalised B x 3 x H x W image and, for the
-    IMU variants, a B x H x W horizon mask (bool, uint8 or float; 1 below the horizon),
-    and returns ``{"logits": B x C x H/4 x W/4 raw logits, "aux": layer3 features}``.
-    Variants without IMU ignore ``imu_mask``.
+    ``forward(image, imu_mask=None, state=None)`` (:mod:`.contract`) takes a normalised B x 3 x H x W
+    image and, for the IMU variants, a B x H x W horizon mask (bool, uint8 or float; 1 below the
+    horizon), and returns ``{"logits": B x C x H/4 x W/4 raw logits, "aux": layer3 features,
+    "state": None}``.  Variants without IMU ignore ``imu_mask``; every variant ignores ``state``.
     """
 
     def __init__(self, config: ModelCard, imagenet: bool = False):
@@ -50,7 +50,7 @@ class WaSR(nn.Module):
                              f"{(batch, height, width)} (B x H x W, the image's own size)")
         return imu_mask
 
-    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None, state=None) -> dict:
         imu_mask = self._check_inputs(image, imu_mask)
         features = self.backbone(image)
-        return {"logits": self.decoder(features, imu_mask), "aux": features["aux"]}
+        return {"logits": self.decoder(features, imu_mask), "aux": features["aux"], "state": None}

@@ -3,16 +3,19 @@ PyTorch code is GitHub lojzezust/WaSR-T, MIT).
 
 A shared encoder runs on the frame and on each of its T past frames; the temporal context
 module (:mod:`.temporal`) turns the embedded deepest features of all T + 1 into the input
-of WaSR's decoder (no IMU input).  Two ways to run it, with one set of weights:
+of WaSR's decoder (no IMU input).  It runs as every network does, ``model(image, imu_mask=None,
+state=None)`` (:mod:`.contract`), the state the sequence so far, in either of two forms with one
+set of weights:
 
-- unrolled, ``model(image, context=past)``: ``past`` is B x T x 3 x H x W, the T frames
-  before ``image``, oldest first (training; the published ``forward_unrolled``).  Without
-  ``context`` the frame is its own past: a sequence's first frame.
-- sequential, ``model.step(image, memory)``: one frame per call; ``memory`` (B x T x C x
-  h x w, the embeddings of the last T frames, :meth:`WaSRT.memory_shape`) comes back
-  updated for the next frame; ``None`` starts a sequence (filled with copies of the
-  frame's own embedding).  Over a sequence it gives what the unrolled mode gives with the
-  sequence's first frame repeated before its start.
+- the memory (B x T x C x h x w, the embeddings of the last T frames, :meth:`WaSRT.memory_shape`),
+  as the previous frame's output ``"state"`` gives it: one frame per call (the published
+  sequential mode, also :meth:`WaSRT.step`); ``None`` starts a sequence (filled with copies of
+  the frame's own embedding);
+- the T frames before ``image`` (B x T x 3 x H x W, oldest first): training unrolls the
+  sequence (the published ``forward_unrolled``, also ``model(image, context=past)``).
+
+Over a sequence the memory gives what the frames give with the sequence's first frame repeated
+before its start.
 """
 
 from __future__ import annotations
@@ -61,10 +64,10 @@ class WaSRT(nn.Module):
     its ``backbone_grad_steps - 1`` most recent past frames only (published default 2).
     """
 
-    def __init__(self, config: ModelCard, imagenet: bool = False):
+    def __init__(self, config: ModelCard, imagenet: bool = False, backbone_grad_steps: int = 2):
         super().__init__()
         self.config = config
-        self.backbone_grad_steps = 2
+        self.backbone_grad_steps = backbone_grad_steps
         if config.encoder == "mobilenet_v3_large":
             self.backbone = MobileNetV3Encoder(imagenet)
             out = self.backbone.channels["out"]
@@ -86,10 +89,6 @@ class WaSRT(nn.Module):
         return (batch, self.context, self.decoder.tcm.conv_in.out_channels, -(-height // stride),
                 -(-width // stride))
 
-    def _embed(self, image: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
-        features = self.backbone(image)
-        return features, self.decoder.tcm.embed(features["out"])
-
     def _past(self, frame: torch.Tensor, index: int) -> torch.Tensor:
         """A past frame's embedding; the encoder gets no gradient from the older ones (training)."""
         grad = index >= self.context - self.backbone_grad_steps + 1
@@ -97,38 +96,40 @@ class WaSRT(nn.Module):
             out = self.backbone(frame)["out"]
         return self.decoder.tcm.embed(out)
 
-    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None,
-                context: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Unrolled: ``{"logits", "aux"}`` of ``image`` given its ``context`` (B x T x 3 x H x W, oldest
-        first; None: a sequence's first frame).  ``imu_mask`` is ignored (no IMU input)."""
+    def _memory(self, image: torch.Tensor, embedding: torch.Tensor, state, start) -> torch.Tensor:
+        """The embeddings of the T frames before ``image`` from ``state`` (see the module notes)."""
+        fresh = self.decoder.tcm.fresh_memory(embedding)
+        if state is None:
+            return fresh
+        if tuple(state.shape[2:]) == tuple(image.shape[1:]):  # the past frames themselves
+            if tuple(state.shape[:2]) != (image.shape[0], self.context):
+                raise ValueError(f"{self.config.name} takes context of shape B x T x 3 x H x W = "
+                                 f"{(image.shape[0], self.context, *image.shape[1:])} (the {self.context} frames "
+                                 f"before the image, oldest first), got {tuple(state.shape)}")
+            return torch.stack([self._past(state[:, i], i) for i in range(self.context)], dim=1)
+        if tuple(state.shape) != tuple(fresh.shape):
+            raise ValueError(f"{self.config.name}: memory of shape {tuple(state.shape)} does not belong to "
+                             f"frames of shape {tuple(image.shape)} (it needs "
+                             f"{self.memory_shape(image.shape[0], *image.shape[2:])})")
+        if start is None:
+            return state
+        return torch.where(start.view(-1, 1, 1, 1, 1), fresh, state.to(fresh.dtype))
+
+    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None, state: torch.Tensor | None = None,
+                start: torch.Tensor | None = None, context: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """``{"logits", "aux", "state"}`` of ``image`` given its sequence's ``state`` (the module notes;
+        ``context``: the published unrolled mode's name for the past frames), ``state`` the memory for
+        the next frame.  ``start`` (B bool) marks the batch entries whose sequence starts here, their
+        memory ignored (how the exported graph takes a reset).  ``imu_mask`` is ignored (no IMU input)."""
         check_image(self.config, image)
-        if context is not None and tuple(context.shape) != (image.shape[0], self.context, *image.shape[1:]):
-            raise ValueError(f"{self.config.name} takes context of shape B x T x 3 x H x W = "
-                             f"{(image.shape[0], self.context, *image.shape[1:])} (the {self.context} frames "
-                             f"before the image, oldest first), got {tuple(context.shape)}")
-        features, embedding = self._embed(image)
-        if context is None:
-            past = self.decoder.tcm.fresh_memory(embedding)
-        else:
-            past = torch.stack([self._past(context[:, i], i) for i in range(self.context)], dim=1)
+        features = self.backbone(image)
+        embedding = self.decoder.tcm.embed(features["out"])
+        past = self._memory(image, embedding, state if context is None else context, start)
         volume = torch.cat([past, embedding.unsqueeze(1)], dim=1)
-        return {"logits": self.decoder(features, volume), "aux": features["aux"]}
+        return {"logits": self.decoder(features, volume), "aux": features["aux"], "state": volume[:, 1:]}
 
     def step(self, image: torch.Tensor, memory: torch.Tensor | None = None,
              start: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Sequential: ``{"logits", "aux", "memory"}`` of one frame; ``memory`` (None: the sequence
-        starts here) is the previous step's.  ``start`` (B bool) marks the batch entries whose
-        sequence starts here, their ``memory`` ignored (how the exported graph takes a reset)."""
-        check_image(self.config, image)
-        features, embedding = self._embed(image)
-        fresh = self.decoder.tcm.fresh_memory(embedding)
-        if memory is None:
-            memory = fresh
-        elif tuple(memory.shape) != tuple(fresh.shape):
-            raise ValueError(f"{self.config.name}: memory of shape {tuple(memory.shape)} does not belong to "
-                             f"frames of shape {tuple(image.shape)} (it needs "
-                             f"{self.memory_shape(image.shape[0], *image.shape[2:])})")
-        elif start is not None:
-            memory = torch.where(start.view(-1, 1, 1, 1, 1), fresh, memory.to(fresh.dtype))
-        volume = torch.cat([memory, embedding.unsqueeze(1)], dim=1)
-        return {"logits": self.decoder(features, volume), "aux": features["aux"], "memory": volume[:, 1:]}
+        """The published sequential mode: :meth:`forward` with the memory as state, also under ``"memory"``."""
+        out = self(image, None, memory, start)
+        return {**out, "memory": out["state"]}

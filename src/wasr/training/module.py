@@ -72,12 +72,10 @@ class WaSRTraining(L.LightningModule):
         self.name = model_name(config)
         m = config["model"]
         backbone = m["backbone_weights"] if not m["weights"] else None
-        self.model = build_model(self.name, weights=m["weights"], backbone_weights=backbone)
+        self.model = build_model(self.name, weights=m["weights"], backbone_weights=backbone,
+                                 backbone_grad_steps=m["backbone_grad_steps"])  # a temporal model's (config checked)
         if m["decoder_init"] == "xavier" and not m["weights"]:
             xavier_init(self.model)
-        if m["backbone_grad_steps"] is not None:  # a temporal model (the config checked it)
-            self.model.backbone_grad_steps = m["backbone_grad_steps"]
-        self.imu, self.context = self.model.config.imu, self.model.config.context
         self._lean(config["trainer"])
         if config["loss"]["separation_weight"] and not self.model.config.aux:
             raise InputError(f"{self.name} hands on no encoder features for the separation loss: "
@@ -99,14 +97,14 @@ class WaSRTraining(L.LightningModule):
         if t["compile"]:
             self.model.compile()
 
-    def forward(self, image, imu=None, context=None):
-        return self.model(image, imu, **({"context": context} if self.context else {}))
+    def forward(self, image, imu=None, state=None):
+        return self.model(image, imu, state)
 
     def _loss(self, batch):
         image = batch["image"]
         if self.config["trainer"]["channels_last"]:
             image = lean.channels_last_input(image)
-        out = self(image, batch.get("imu") if self.imu else None, batch.get("context"))
+        out = self(image, batch.get("imu"), batch.get("context"))  # what the card names: training.data
         loss = self.config["loss"]
         parts = wasr_loss(out, batch["labels"], self.model.config, loss["separation_weight"], loss["gamma"],
                           loss["normalization"])
