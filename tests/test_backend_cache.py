@@ -8,6 +8,7 @@ import pytest
 
 import wasr
 from wasr.inference import backend_cache
+from wasr.inference.auto import generated_probes
 from wasr.inference.detector import Detector
 
 KEY = dict(model="wasr_resnet18", weights_digest="ab" * 32, size=(64, 48), device="cpu",
@@ -82,14 +83,12 @@ def test_an_entry_for_another_key_in_the_right_place_is_ignored():
     assert backend_cache.load_choice(key) is None
 
 
-def test_auto_measures_once_then_reuses_its_choice(tmp_path, monkeypatch):
+def test_auto_measures_once_then_reuses_its_choice(tmp_path):
     weights = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
     first = Detector("wasr_resnet18", weights, size=(64, 48))
     assert not first.cached_choice and first.trials
     assert len(list((backend_cache.cache_folder() / "backends").glob("*.json"))) == 1
-    with monkeypatch.context() as patch:
-        patch.setattr(Detector, "probe_inputs", lambda *a: pytest.fail("measured again"))
-        second = Detector("wasr_resnet18", weights, size=(64, 48))
+    second = Detector("wasr_resnet18", weights, size=(64, 48), probes=lambda *a: pytest.fail("measured again"))
     assert second.cached_choice and second.backend == first.backend and second.agreement == first.agreement
     assert [(t.backend, t.median_s, t.agreement) for t in second.trials] == [
         (t.backend, t.median_s, t.agreement) for t in first.trials]
@@ -108,11 +107,11 @@ def test_a_named_backend_skips_the_choice_and_a_conversion_is_kept(tmp_path, mon
     with monkeypatch.context() as patch:
         patch.setattr(export, "write_onnx", lambda *a, **k: pytest.fail("exported again"))
         again = Detector("wasr_resnet18", weights, backend="onnxruntime", size=(64, 48))
-    x, imu = again.probe_inputs(1)[0]
-    assert np.array_equal(again.logits(x, imu), detector.logits(x, imu))
+    x, imu = generated_probes(again.preprocess, 1)[0]
+    assert np.array_equal(again.runner()(x, imu)[0], detector.runner()(x, imu)[0])
     kept[0].write_bytes(b"damaged")  # a damaged conversion is made afresh
     repaired = Detector("wasr_resnet18", weights, backend="onnxruntime", size=(64, 48))
-    assert np.array_equal(repaired.logits(x, imu), detector.logits(x, imu)) and kept[0].stat().st_size > 1000
+    assert np.array_equal(repaired.runner()(x, imu)[0], detector.runner()(x, imu)[0]) and kept[0].stat().st_size > 1000
 
 
 def test_random_weights_share_a_choice_but_never_a_conversion():

@@ -40,6 +40,24 @@ def module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def imports(path: Path, package: str) -> set[str]:
+    """Every module an import statement anywhere in the file names (``from a import b``: ``a`` and ``a.b``),
+    relative imports resolved from ``package``."""
+    targets = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                source = ".".join(base + ([node.module] if node.module else []))
+            else:
+                source = node.module
+            targets.add(source)
+            targets.update(f"{source}.{a.name}" for a in node.names)  # `from . import module`
+    return targets
+
+
 def import_graph() -> dict[str, set[str]]:
     """{module: the package's modules it imports}, every import statement anywhere in the module."""
     modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
@@ -51,19 +69,7 @@ def import_graph() -> dict[str, set[str]]:
 
     graph = {}
     for name, path in modules.items():
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        targets = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                targets.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = package.split(".")[:len(package.split(".")) - node.level + 1]
-                    source = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    source = node.module
-                targets.add(source)
-                targets.update(f"{source}.{a.name}" for a in node.names)  # `from . import module`
+        targets = imports(path, name if path.name == "__init__.py" else name.rpartition(".")[0])
         graph[name] = {t for t in map(known, (t for t in targets if t.split(".")[0] == "wasr"))
                        if t is not None and t != name and t != "wasr"}
     return graph
@@ -125,10 +131,17 @@ def wrong_way(graph: dict[str, set[str]]) -> list[str]:
 
 def test_the_graph_is_read_whole():
     graph = import_graph()
-    assert "wasr.data.synthetic" in graph["wasr.inference.detector"]  # module level
+    assert "wasr.data.synthetic" in graph["wasr.inference.auto"]  # module level
     assert "wasr.evaluation.report" in graph["wasr.demo.pipeline"]  # inside a function
     assert "wasr.models.card" in graph["wasr.models.contract"]  # relative
     assert "wasr.models.catalog.baselines" in graph["wasr.models.catalog"]  # `from . import baselines`
+
+
+def test_the_detector_imports_neither_the_scene_generator_nor_nncf():
+    """Probe frames come to the Detector from its caller (``.auto``), and int8 models from ``.quantize``."""
+    found = imports(PACKAGE / "inference" / "detector.py", "wasr.inference")
+    assert "wasr.inference.auto" in found  # the walk sees the detector's imports
+    assert not [t for t in found if t.split(".")[0] == "nncf" or t.startswith("wasr.data.synthetic")]
 
 
 def test_the_import_graph_has_no_cycle():

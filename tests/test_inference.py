@@ -76,30 +76,31 @@ def fitted_weights(tmp_path_factory):
 
 
 def test_every_backend_agrees_with_float32_on_generated_scenes(fitted_weights):
-    from wasr.inference.backends import BACKENDS
+    from wasr.inference.auto import measure_agreement
+    from wasr.inference.registry import SPECS
 
     detector = Detector("wasr_resnet18_imu", fitted_weights, backend="torch", size=(128, 96))
-    for backend in BACKENDS[1:-1]:  # int8: tests/test_int8.py
-        assert detector.measure_agreement(backend, frames=3) >= 0.995, backend
+    for backend in list(SPECS)[1:-1]:  # int8: tests/test_int8.py
+        assert measure_agreement(detector, backend, frames=3) >= 0.995, backend
     scene = next(generate_scenes(9, 1, (128, 96)))
-    x, imu = detector.prepare(scene.image), detector.prepare_imu(scene.horizon)
-    reference = detector.logits(x, imu, "torch")
+    x, imu = detector.preprocess.inputs([scene.image], [scene.horizon])
+    reference = detector.runner("torch")(x, imu)[0]
     for backend in ("onnxruntime", "openvino"):  # the float32 ones
-        error = np.abs(detector.logits(x, imu, backend) - reference).max() / np.abs(reference).max()
+        error = np.abs(detector.runner(backend)(x, imu)[0] - reference).max() / np.abs(reference).max()
         assert float(error) < 1e-4, backend
-        assert detector.logits(np.repeat(x, 2, 0), np.repeat(imu, 2, 0), backend).shape == (2, 3, 24, 32)
+        assert detector.runner(backend)(np.repeat(x, 2, 0), np.repeat(imu, 2, 0))[0].shape == (2, 3, 24, 32)
 
 
 @pytest.mark.parametrize("native_bf16", [True, False])
 def test_auto_takes_the_fastest_backend_that_agrees(fitted_weights, caplog, monkeypatch, native_bf16):
-    from wasr.inference import backends
+    from wasr.inference import backends, registry
 
     monkeypatch.setattr(backends, "native_bf16", lambda: native_bf16)
     with caplog.at_level("INFO", logger="wasr.inference.detector"):
         auto = wasr.Detector("wasr_resnet18_imu", fitted_weights, backend="auto", size=(64, 48))
     trials = auto.trials
     assert sorted(t.backend for t in trials) == sorted(  # int8: with a quantized file; bf16: where the CPU has it
-        b for b in backends.available_backends(auto.device)
+        b for b in registry.available_backends(auto.device)
         if b != "openvino-int8" and (native_bf16 or not b.endswith("-bf16")))
     assert [t.median_s for t in trials] == sorted(t.median_s for t in trials)
     chosen = next(i for i, t in enumerate(trials) if t.backend == auto.backend)
@@ -111,9 +112,9 @@ def test_auto_takes_the_fastest_backend_that_agrees(fitted_weights, caplog, monk
 
 
 def test_openvino_bf16_on_a_cpu_without_bf16_says_it_computes_float32(monkeypatch):
-    from wasr.inference import backends
+    from wasr.inference import backends, registry
 
-    if backends.missing("openvino"):
+    if registry.spec("openvino").missing():
         pytest.skip("OpenVINO is not installed")
     monkeypatch.setattr(backends, "native_bf16", lambda: False)
     assert wasr.Detector("wasr_resnet18", backend="openvino-bf16", size=(64, 48)).precision == "float32"
@@ -123,14 +124,16 @@ def test_openvino_bf16_on_a_cpu_without_bf16_says_it_computes_float32(monkeypatc
 
 
 def test_a_backend_without_its_package_names_the_extra(monkeypatch):
+    from dataclasses import replace
+
     import torch
 
-    from wasr.inference import backends
+    from wasr.inference import registry
 
-    monkeypatch.setitem(backends._NEEDS, "openvino", (("openvino_absent_here",), "openvino"))
+    monkeypatch.setitem(registry.SPECS, "openvino", replace(registry.SPECS["openvino"], modules=("openvino_absent_here",)))
     with pytest.raises(ImportError, match=r"'openvino' needs openvino_absent_here: pip install 'wasr\[openvino\]'"):
         Detector("wasr_resnet18", backend="openvino", size=(64, 48))
-    assert "openvino" not in backends.available_backends(torch.device("cpu"))
+    assert "openvino" not in registry.available_backends(torch.device("cpu"))
     with pytest.raises(ValueError, match="backend must be one of torch, torch-bf16, onnxruntime, openvino, "
                                          "openvino-bf16, openvino-int8 or auto, got 'tensorrt'"):
         Detector("wasr_resnet18", backend="tensorrt", size=(64, 48))

@@ -14,8 +14,10 @@ from wasr.errors import InputError
 from wasr.files import sha256
 from wasr.imageio import write_image
 from wasr.inference import backends
+from wasr.inference.auto import generated_probes, measure_agreement
 from wasr.inference.detector import Detector
-from wasr.inference.quantize import CalibrationFrame, float_convolutions, generated_calibration, quantize_network
+from wasr.inference.quantize import (CalibrationFrame, float_convolutions, generated_calibration, quantize_network,
+                                     save_quantized)
 
 pytest.importorskip("nncf")
 pytest.importorskip("openvino")
@@ -41,11 +43,11 @@ def int8(weights):
 
 def test_int8_agrees_with_float32_and_keeps_the_first_convolution_and_the_classifier_float(int8):
     assert int8.precision == "int8"
-    assert int8.measure_agreement("openvino-int8", frames=3) > 0.98  # 98.96% measured; auto asks for 99.5%
-    kept = float_convolutions(int8._int8_model)
+    assert measure_agreement(int8, "openvino-int8", frames=3) > 0.98  # 98.96% measured; auto asks for 99.5%
+    kept = float_convolutions(int8.network.int8.model)
     classifier = [f"__module.net.decoder.aspp.convs.{i}.0/aten::_convolution/Convolution" for i in range(4)]
     assert kept[0] == first_convolution(int8) and sorted(kept[1:]) == classifier
-    ops = int8._int8_model.get_ordered_ops()
+    ops = int8.network.int8.model.get_ordered_ops()
     assert sum(op.get_type_name() == "Convolution" for op in ops) > len(kept) + 30  # the others int8
     assert sum(op.get_type_name() == "FakeQuantize" for op in ops) > 40
     sums = [op for op in ops if op.get_friendly_name().startswith("__module.net.decoder.aspp/aten::add")]
@@ -54,7 +56,7 @@ def test_int8_agrees_with_float32_and_keeps_the_first_convolution_and_the_classi
 
 
 def first_convolution(detector):
-    return next(op.get_friendly_name() for op in detector._openvino().get_ordered_ops()
+    return next(op.get_friendly_name() for op in detector.network.openvino().get_ordered_ops()
                 if op.get_type_name() == "Convolution")
 
 
@@ -67,12 +69,12 @@ def test_min_agreement_puts_layers_back_to_float_until_int8_agrees(weights):
     plain = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, calibration=calibration)
 
     def agreement(d):
-        pairs = [[d.logits(d.prepare(f.image), d.prepare_imu(f.horizon), backend=b) for b in ("openvino", "openvino-int8")]
+        pairs = [[d.runner(b)(*d.preprocess.inputs([f.image], [f.horizon]))[0] for b in ("openvino", "openvino-int8")]
                  for f in calibration]
         return np.mean([(a.argmax(1) == b.argmax(1)).mean() for a, b in pairs])
 
     assert agreement(plain) < 0.999 <= agreement(detector)
-    assert len(float_convolutions(detector._int8_model)) > len(float_convolutions(plain._int8_model))
+    assert len(float_convolutions(detector.network.int8.model)) > len(float_convolutions(plain.network.int8.model))
     with pytest.raises(InputError, match="min_agreement 1.5"):
         Detector("wasr_resnet18_imu", None, backend="openvino-int8", size=SIZE, min_agreement=1.5)
 
@@ -86,10 +88,10 @@ def test_min_agreement_not_reached_is_an_error(weights, monkeypatch):
                         lambda model, calibration, *args, **settings: nncf.quantize(
                             model, calibration, **{k: settings[k] for k in ("subset_size", "preset", "ignored_scope")}))
     detector = Detector("wasr_resnet18_imu", weights, backend="openvino", size=SIZE)
-    inputs = [backends.feeds(detector.prepare(f.image), detector.prepare_imu(f.horizon))
+    inputs = [backends.feeds(*detector.preprocess.inputs([f.image], [f.horizon]))
               for f in generated_calibration(SIZE, count=2)]
     with pytest.raises(InputError, match=r"agrees only \d+\.\d\d% .* below the 100\.00% asked"):
-        quantize_network(detector._openvino(), inputs, min_agreement=1.0)
+        quantize_network(detector.network.openvino(), inputs, min_agreement=1.0)
 
 
 def black_frames(count=4):
@@ -103,12 +105,13 @@ def test_auto_takes_int8_only_when_it_agrees(weights, monkeypatch, broken):
     with a lenient threshold of 97%), and float32 when its calibration on black frames costs it the
     agreement asked (99.9% here: with the classifier head float32 such an int8 network still agrees
     about 99.6%)."""
-    from wasr.inference import detector
+    from wasr.inference import auto, registry
 
-    monkeypatch.setattr(detector, "AGREEMENT_NEEDED", 0.999 if broken else 0.97)
+    monkeypatch.setattr(auto, "AGREEMENT_NEEDED", 0.999 if broken else 0.97)
     float32 = backends.TorchBackend.__call__
-    monkeypatch.setattr(backends.TorchBackend, "__call__", lambda self, x, imu: (time.sleep(0.5), float32(self, x, imu))[1])
-    monkeypatch.setattr(backends, "available_backends", lambda device, temporal=False: ("torch", "openvino-int8"))
+    monkeypatch.setattr(backends.TorchBackend, "__call__",
+                        lambda self, x, imu=None, state=None: (time.sleep(0.5), float32(self, x, imu, state))[1])
+    monkeypatch.setattr(registry, "available_backends", lambda device, stateful=False: ("torch", "openvino-int8"))
     calibration = black_frames() if broken else generated_calibration(SIZE)  # auto tries int8 given frames (or a file)
     auto = Detector("wasr_resnet18_imu", weights, backend="auto", size=SIZE, calibration=calibration)
     int8 = next(t for t in auto.trials if t.backend == "openvino-int8")
@@ -120,13 +123,13 @@ def test_auto_takes_int8_only_when_it_agrees(weights, monkeypatch, broken):
 
 
 def test_a_quantized_file_round_trip(int8, weights, tmp_path):
-    xml, record = int8.save_quantized(tmp_path, repeats=1)
+    xml, record = save_quantized(int8.network, tmp_path, repeats=1)
     assert xml == tmp_path / "wasr_resnet18_imu-int8.xml" and xml.with_suffix(".bin").is_file()
     assert json.loads(xml.with_suffix(".json").read_text()) == record
     assert record["model"] == "wasr_resnet18_imu" and record["size"] == list(SIZE)
     assert record["weights"] == int8.weights_digest
-    assert record["agreement"] == int8.measure_agreement("openvino-int8") and record["min_agreement"] is None
-    assert record["float_convolutions"] == float_convolutions(int8._int8_model)
+    assert record["agreement"] == measure_agreement(int8, "openvino-int8") and record["min_agreement"] is None
+    assert record["float_convolutions"] == float_convolutions(int8.network.int8.model)
     assert [c["name"] for c in record["calibration"]] == [f"generated/7/{i:04d}" for i in range(1, 17)]
     assert all(len(c["sha256"]) == 64 for c in record["calibration"])
     assert set(record["latency_s"]) == {"openvino-int8", "openvino", "torch"}
@@ -134,18 +137,18 @@ def test_a_quantized_file_round_trip(int8, weights, tmp_path):
 
     loaded = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, quantized=xml)
     assert loaded.precision == f"int8 {record['files']['bin']}"
-    for x, imu in int8.probe_inputs(2):
-        assert np.array_equal(loaded.logits(x, imu), int8.logits(x, imu))
+    for x, imu in generated_probes(int8.preprocess, 2):
+        assert np.array_equal(loaded.runner()(x, imu)[0], int8.runner()(x, imu)[0])
 
     import openvino as ov  # the IR alone, without wasr
 
-    x, imu = int8.probe_inputs(1)[0]
+    x, imu = generated_probes(int8.preprocess, 1)[0]
     plain = ov.Core().compile_model(str(xml), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
-    assert np.array_equal(plain([x, imu.astype(np.float32)])[0], int8.logits(x, imu))
+    assert np.array_equal(plain([x, imu.astype(np.float32)])[0], int8.runner()(x, imu)[0])
 
 
 def test_a_quantized_file_for_another_model_size_or_weights_is_refused(int8, weights, tmp_path):
-    xml, _ = int8.save_quantized(tmp_path / "q.xml", repeats=1)
+    xml, _ = save_quantized(int8.network, tmp_path / "q.xml", repeats=1)
     with pytest.raises(InputError, match=r"q.xml was quantized for wasr_resnet18_imu at 128x96, not for "
                                          r"wasr_resnet18_imu at 64x48; quantize it for this model and size"):
         Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=(64, 48), quantized=xml)
@@ -167,7 +170,7 @@ def test_a_quantized_file_for_another_model_size_or_weights_is_refused(int8, wei
     with pytest.raises(InputError, match="no record q.json beside it"):
         Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, quantized=xml)
     with pytest.raises(InputError, match="give a .xml file to write"):
-        int8.save_quantized(tmp_path / "q.onnx")
+        save_quantized(int8.network, tmp_path / "q.onnx")
 
 
 def wasr_cli(*args):
@@ -221,16 +224,10 @@ def test_quantize_cli_warns_when_the_asked_agreement_holds_on_the_calibration_fr
     from typer.testing import CliRunner
 
     from wasr.cli import app
-    from wasr.inference import detector
+    from wasr.inference import quantize
 
-    class Quantized:
-        def __init__(self, *args, min_agreement=None, **kwargs):
-            self.min_agreement = min_agreement
-
-        def save_quantized(self, xml):
-            return xml, {"agreement": 0.9966, "latency_s": {"openvino-int8": 0.1}}
-
-    monkeypatch.setattr(detector, "Detector", Quantized)
+    monkeypatch.setattr(quantize, "save_quantized",
+                        lambda network, xml: (xml, {"agreement": 0.9966, "latency_s": {"openvino-int8": 0.1}}))
     args = ["quantize", "--random-weights", "--model", "wasr_resnet18_imu", "--size", "64x48", "--count", "1"]
     result = CliRunner().invoke(app, args + ["--out", str(tmp_path / "a.xml"), "--min-agreement", "0.999"])
     assert result.exit_code == 0, result.output

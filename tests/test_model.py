@@ -26,7 +26,7 @@ def horizon(batch, height, width, row):
 def test_outputs_are_stride4_logits_and_stride8_aux(name):
     model = wasr.build_model(name).eval()
     out = model(torch.randn(2, 3, 96, 160), horizon(2, 96, 160, 40))
-    assert set(out) == {"logits", "aux"}
+    assert set(out) == {"logits", "aux", "state"} and out["state"] is None
     assert out["logits"].shape == (2, 3, 24, 40)
     assert out["aux"].shape == (2, model.backbone.channels["aux"], 12, 20)
     assert torch.isfinite(out["logits"]).all()

@@ -24,6 +24,7 @@ from wasr.data.datasets import MaSTr1325
 from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
 from wasr.imageio import read_image, read_mask, write_image
+from wasr.inference.auto import generated_probes
 from wasr.inference.detector import Detector
 from wasr.models import (CheckpointError, LabelClass, ModelCard, Preprocess, PublishedWeights, build_model,
                          get_config, list_models, registry)
@@ -135,12 +136,13 @@ def test_the_training_set_and_the_detector_give_the_same_input(tmp_path, size):
     for index, name in enumerate(MaSTr1325(root).names):
         item = training[index]
         image, horizon = read_image(root / "images" / f"{name}.jpg"), read_mask(root / "imus" / f"{name}.png")
-        assert np.array_equal(item["image"].numpy(), detector.prepare(image)[0])
-        assert np.array_equal(item["imu"].numpy(), detector.prepare_imu(horizon)[0])
+        x, imu = detector.preprocess.inputs([image], [horizon])
+        assert np.array_equal(item["image"].numpy(), x[0])
+        assert np.array_equal(item["imu"].numpy(), imu[0])
     frame = next(generate_scenes(1, 1, size))
     numpy = Preprocess(card, (64, 48)).normalise(Preprocess(card, (64, 48)).resize(frame.image))
     assert isinstance(numpy, np.ndarray) and numpy.shape == (3, 48, 64)
-    assert np.array_equal(numpy, detector.prepare(frame.image)[0])
+    assert np.array_equal(numpy, detector.preprocess.inputs([frame.image])[0][0])
 
 
 def test_the_formula_is_the_cards_mean_and_std():
@@ -290,7 +292,7 @@ def test_a_model_with_five_classes_trains_and_predicts(tmp_path, boats):
     logged = (tmp_path / "run" / "logs" / "metrics.csv").read_text().splitlines()[0].split(",")
     assert {"val/iou_boat", "val/iou_buoy", "val/iou_obstacle"} <= set(logged)
     detector = Detector(boats.name, weights=result.final_weights, backend="torch", size=(64, 48))
-    assert detector.logits(*detector.probe_inputs(1)[0]).shape == (1, 5, 12, 16)
+    assert detector.runner()(*generated_probes(detector.preprocess, 1)[0])[0].shape == (1, 5, 12, 16)
 
     classifier = detector.net.decoder.aspp.convs[0][0]  # a branch of the summed ASPP classifier
     with torch.no_grad():

@@ -19,7 +19,8 @@ from wasr.data.mods import ModsLayout
 from wasr.data.synthetic.writers import write_mods
 from wasr.errors import InputError
 from wasr.imageio import read_image, read_mask, write_image
-from wasr.inference import backends
+from wasr.inference import registry
+from wasr.inference.auto import measure_agreement
 from wasr.inference.detector import Detector
 from wasr.data.frames import Capture
 from wasr.inference.predict import _to_run, predict_capture, predict_images, predict_mods
@@ -73,15 +74,15 @@ def test_detector_keeps_the_context_within_a_sequence_and_resets_between(weights
 
 def test_the_backends_that_run_temporal_models(weights, frames):
     cpu = torch.device("cpu")
-    assert not set(backends.available_backends(cpu, temporal=True)) - set(backends.TEMPORAL)
-    if backends.missing("openvino") is None:
-        assert "openvino" in backends.available_backends(cpu)
+    assert all(registry.SPECS[b].stateful for b in registry.available_backends(cpu, stateful=True))
+    if registry.spec("openvino").missing() is None:
+        assert "openvino" in registry.available_backends(cpu)
         with pytest.raises(InputError, match="backend 'openvino' does not run temporal models such as "
                                              "wasrt_mobilenet_v3; use torch, torch-bf16, onnxruntime or auto"):
             detector(weights, "openvino")
     with pytest.raises(InputError, match="call detect\\(frame, sequence=...\\) for each frame"):
         detector(weights).detect_batch(frames[:2])
-    if backends.missing("onnxruntime") is None:
+    if registry.spec("onnxruntime").missing() is None:
         torch_run, onnx_run = detector(weights), detector(weights, "onnxruntime")
         for image in frames:
             a = torch_run.detect(image, probabilities=True).probabilities
@@ -92,16 +93,16 @@ def test_the_backends_that_run_temporal_models(weights, frames):
 def test_the_agreement_of_a_temporal_backend_covers_frames_with_memory(weights):
     """auto adopts a backend on its agreement: a wrong memory path must show in it."""
     d = detector(weights)
-    torch_backend = d._runner("torch")
+    torch_backend = d.runner("torch")
 
     class FirstFrameOnly:  # right on a sequence's first frame, wrong on every later one
-        def step(self, x, memory):
-            logits, memory_out = torch_backend.step(x, memory)
-            return (logits if memory is None else -logits), memory_out
+        def __call__(self, x, imu=None, state=None):
+            logits, state_out = torch_backend(x, imu, state)
+            return (logits if state is None else -logits), state_out
 
-    d._runners["broken"] = FirstFrameOnly()
-    assert d.measure_agreement("torch") == 1.0
-    assert d.measure_agreement("broken") < 1 / (d.config.context + 1) + 0.2
+    d.network.runners["broken"] = FirstFrameOnly()
+    assert measure_agreement(d, "torch") == 1.0
+    assert measure_agreement(d, "broken") < 1 / (d.config.context + 1) + 0.2
 
 
 def test_export_writes_the_sequential_model_with_its_memory(weights, tmp_path):
