@@ -19,7 +19,7 @@ import torch
 
 from wasr.benchmark import run_benchmark
 from wasr.cli import parse_size
-from wasr.inference.backends import available_backends
+from wasr.inference.registry import available_backends
 
 MODELS = ("wasr_resnet101_imu", "wasr_resnet18_imu", "ewasr_resnet18_imu")
 

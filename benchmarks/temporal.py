@@ -27,7 +27,7 @@ import torch
 
 from wasr import build_model, save_weights
 from wasr.data.synthetic import generate_sequence
-from wasr.inference import backends
+from wasr.inference import registry
 from wasr.inference.detector import Detector
 
 MODELS = ("wasr_resnet101", "wasrt_resnet101", "wasrt_mobilenet_v3")
@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--backends", nargs="+", default=None, help="default: those here that run WaSR-T")
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
-    names = args.backends or list(backends.available_backends(torch.device("cpu"), temporal=True))
+    names = args.backends or list(registry.available_backends(torch.device("cpu"), stateful=True))
     names = ["torch"] + [b for b in names if b != "torch"]
     frames = [f.image for f in generate_sequence(3, args.frames, size)]
     rows = []

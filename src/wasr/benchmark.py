@@ -57,7 +57,7 @@ def count_macs(net: torch.nn.Module, size: tuple[int, int]) -> int:
     w, h = size
     try:
         with torch.inference_mode():
-            net(torch.zeros(1, 3, h, w), torch.zeros(1, h, w) if net.config.imu else None)
+            net(torch.zeros(1, 3, h, w), torch.zeros(1, h, w) if "imu_mask" in net.config.inputs else None)
     finally:
         for handle in handles:
             handle.remove()

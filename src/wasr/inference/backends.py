@@ -209,7 +209,7 @@ def openvino_model(network, size: tuple[int, int], path: Path | None = None):
 
     net = network()
     w, h = size
-    shapes = [ov.PartialShape([-1, 3, h, w])] + ([ov.PartialShape([-1, h, w])] if net.config.imu else [])
+    shapes = [ov.PartialShape([-1, 3, h, w])] + ([ov.PartialShape([-1, h, w])] if "imu_mask" in net.config.inputs else [])
     with torch.no_grad(), warnings.catch_warnings():  # the tracer notes the (static) shape checks
         warnings.simplefilter("ignore")
         model = ov.convert_model(traced(net), example_input=example_inputs(net, size), input=shapes)

@@ -20,7 +20,7 @@ class BackendSpec:
     """One backend: its runner ``"module:callable"``, called as ``callable(network, spec)`` with a
     :class:`.backends.Network` and this spec and giving ``runner(x, imu, state) -> (logits, state)``;
     the arithmetic it computes (``float32``, ``bf16``, ``int8``); the packages it needs (import names)
-    and the extra that installs them; the devices it runs on; whether it runs stateful (temporal)
+    and wasr's extra that installs them (None: none does); the devices it runs on; whether it runs stateful (temporal)
     models; ``hinted``: its bf16 is a hint, computed as float32 on a CPU without bfloat16 arithmetic."""
 
     name: str
@@ -40,7 +40,10 @@ class BackendSpec:
     def missing(self) -> str | None:
         """Why this backend cannot run here (a sentence naming the extra to install), or None."""
         absent = [m for m in self.modules if importlib.util.find_spec(m) is None]
-        return f"backend {self.name!r} needs {', '.join(absent)}: pip install 'wasr[{self.extra}]'" if absent else None
+        if not absent:
+            return None
+        return f"backend {self.name!r} needs {', '.join(absent)}" + (f": pip install 'wasr[{self.extra}]'" if self.extra
+                                                                      else "")
 
     def runs_on(self, device: str) -> bool:
         return str(device).partition(":")[0] in self.devices

@@ -2,8 +2,9 @@
 
 Training, the Detector, export, the benchmarks and the demo ask the card (``model.config``,
 :func:`wasr.models.get_config`) for the classes and their colours, mean/std, the working
-size and the size rule, the output stride, ``aux``, the IMU input and its paired variant,
-and the published weights; none of them re-types any of it.
+size and the size rule, the output stride, ``aux``, the network's inputs (``inputs``: the image, and
+the horizon mask with IMU input) and its paired variant, whether it is stateful (``stateful``: a
+temporal model), and the published weights; none of them re-types any of it.
 
 Class ids are positions in ``classes``.  Each class says what the three-class protocols
 (MODS, MODD2, LaRS) and the separation loss count it as (``counts_as``: obstacle, water
@@ -79,9 +80,11 @@ class ModelCard:
     ``size`` is the working size (width, height); H and W must be multiples of
     ``size_multiple`` (``size_reason`` says why).  ``output_stride``: the logits are
     1/``output_stride`` of the input.  ``aux``: the model returns encoder features (ResNet
-    layer3) under ``"aux"`` for the separation loss.  ``pair``: the same network with (or
-    without) the IMU input.  ``context``: a temporal model's number of past frames (0: the
-    model sees one frame).  ``origin``: where the architecture comes from.
+    layer3) under ``"aux"`` for the separation loss.  ``imu``: the network takes a horizon mask
+    beside the image; ``pair``: the same network with (or without) it.  ``context``: a temporal
+    model's number of past frames (0: the model sees one frame).  What the network takes and
+    whether it carries a state, as every consumer asks it: :attr:`inputs` and :attr:`stateful`.
+    ``origin``: where the architecture comes from.
     """
 
     name: str

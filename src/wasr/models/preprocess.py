@@ -67,7 +67,7 @@ class Preprocess:
 
     def masks(self, masks: Sequence[np.ndarray] | None) -> np.ndarray | None:
         """Horizon masks as the network's B x H x W uint8 input; None for a card without IMU input."""
-        if not self.card.imu or masks is None:
+        if "imu_mask" not in self.card.inputs or masks is None:
             return None
         return np.stack([self.resize_mask(np.asarray(m, np.uint8)) for m in masks])
 
@@ -80,7 +80,7 @@ class Preprocess:
         """The 0/1 uint8 horizon mask of a frame of ``frame_size`` (W, H) for a card with IMU input (None for
         others): ``imu_mask`` as given (the frame's size), or made from ``roll``, ``pitch`` (degrees) and a
         ``calibration`` (:func:`camera_for`)."""
-        if not self.card.imu:
+        if "imu_mask" not in self.card.inputs:
             return None
         if imu_mask is None:
             if roll is None or pitch is None or calibration is None:

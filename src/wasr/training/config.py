@@ -327,7 +327,7 @@ def _check(config: dict) -> None:
     except ValueError as e:
         raise InputError(f"model.name: {e}") from None
     encoder, steps = card.encoder, model["backbone_grad_steps"]
-    if steps is not None and not card.context:
+    if steps is not None and not card.stateful:
         raise InputError(f"model.backbone_grad_steps: {model['name']} takes no context frames (only a temporal "
                          "model such as WaSR-T has it); set it to null")
     if steps is not None and steps > card.context + 1:
