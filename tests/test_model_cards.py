@@ -164,9 +164,9 @@ class Tiny(nn.Module):
         self.backbone = nn.Conv2d(3, 4, 1)
         self.head = nn.Conv2d(4, len(card.classes), 1)
 
-    def forward(self, image, imu_mask=None):
+    def forward(self, image, imu_mask=None, state=None):
         features = self.backbone(image)
-        return {"logits": self.head(features), "aux": features}
+        return {"logits": self.head(features), "aux": features, "state": None}
 
 
 @pytest.fixture
@@ -356,8 +356,8 @@ def test_wasr_predict_runs_published_weights(tmp_path, server):
         "    def __init__(self, card, imagenet=False):\n"
         "        super().__init__()\n"
         "        self.config, self.backbone, self.head = card, nn.Conv2d(3, 4, 1), nn.Conv2d(4, 3, 1)\n"
-        "    def forward(self, image, imu_mask=None):\n"
-        "        return {'logits': self.head(self.backbone(image))}\n"
+        "    def forward(self, image, imu_mask=None, state=None):\n"
+        "        return {'logits': self.head(self.backbone(image)), 'state': None}\n"
         f"register_model(ModelCard('tiny_published', 'tiny', 'conv', aux=False, weights=PublishedWeights(\n"
         f"    '{server.url}/tiny.pth', '{digest}', 'a test server', 'none')), Tiny)\n")
     info = tmp_path / "tiny_plugin-0.1.dist-info"
