@@ -115,7 +115,7 @@ class WaSRT(nn.Module):
             return state
         return torch.where(start.view(-1, 1, 1, 1, 1), fresh, state.to(fresh.dtype))
 
-    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None, state: torch.Tensor | None = None,
+    def forward(self, image: torch.Tensor, imu_mask: torch.Tensor | None = None, state: torch.Tensor | None = None, *,
                 start: torch.Tensor | None = None, context: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """``{"logits", "aux", "state"}`` of ``image`` given its sequence's ``state`` (the module notes;
         ``context``: the published unrolled mode's name for the past frames), ``state`` the memory for
@@ -131,5 +131,5 @@ class WaSRT(nn.Module):
     def step(self, image: torch.Tensor, memory: torch.Tensor | None = None,
              start: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """The published sequential mode: :meth:`forward` with the memory as state, also under ``"memory"``."""
-        out = self(image, None, memory, start)
+        out = self(image, None, memory, start=start)
         return {**out, "memory": out["state"]}
