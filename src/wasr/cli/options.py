@@ -10,7 +10,7 @@ import typer
 from ..data import SYNTH_LAYOUTS
 from ..errors import InputError
 from ..evaluation.options import OffsetSource
-from ..inference import BACKENDS
+from ..inference.registry import SPECS
 
 
 def _choices(name: str, values) -> type[Enum]:
@@ -22,9 +22,9 @@ MaskColours = _choices("MaskColours", ("lars", "mods", "modd2", "labels"))
 SourceLayout = _choices("SourceLayout", ("tree", "mods"))
 SynthLayout = _choices("SynthLayout", SYNTH_LAYOUTS)
 Units = _choices("Units", ("deg", "rad"))
-Backend = _choices("Backend", ("auto", *BACKENDS))
+Backend = _choices("Backend", ("auto", *SPECS))
 Device = _choices("Device", ("auto", "cpu", "cuda"))
-Runtime = _choices("Runtime", BACKENDS)
+Runtime = _choices("Runtime", SPECS)
 
 
 SRC, MOD, HOR, OUT, BAG, RUN = "Source", "Model", "Horizon and geometry", "Outputs", "ROS 2 bags", "Run"  # panels
