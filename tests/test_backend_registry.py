@@ -65,7 +65,7 @@ def test_auto_tries_a_registered_backend_and_refuses_it_when_it_disagrees(toy, m
 
 
 def test_the_command_line_lists_the_table():
-    from wasr import cli
+    from wasr.cli import options as cli
 
     assert [b.value for b in cli.Runtime] == list(registry.SPECS)
     assert [b.value for b in cli.Backend] == ["auto", *registry.SPECS]

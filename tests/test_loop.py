@@ -120,13 +120,19 @@ class Collect:
 def test_a_toy_source_runs_through_the_loop_its_failures_named_and_its_sequences_reset(detector):
     images = [s.image for s in generate_scenes(1, 4, (80, 60))]
     seen = []
-    real = detector.reset
-    detector.reset = lambda: seen.append("reset") or real()
-    try:
-        source, sink = Toy(images), Collect()
-        run = loop.run(detector, source, [sink])
-    finally:
-        detector.reset = real
+
+    class Recording:  # the detector, with the loop's own resets counted
+        config = detector.config
+
+        def detect(self, image, **inputs):
+            return detector.detect(image, **inputs)
+
+        def reset(self):
+            seen.append("reset")
+            detector.reset()
+
+    source, sink = Toy(images), Collect()
+    run = loop.run(Recording(), source, [sink])
     assert run.written == 3 and run.failed == ["frame b: unreadable"]
     assert sink.written == [("a", (60, 80)), ("c", (60, 80)), ("d", (60, 80))]
     assert sink.committed and not sink.aborted and source.closed
