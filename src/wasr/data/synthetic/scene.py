@@ -14,6 +14,7 @@ from .render import OBSTACLE, SKY, WATER, Canvas, paint_foam, paint_haze, paint_
 from .world import World, make_world
 
 IGNORE = 4  # MaSTr1325's "unknown", on a thin band at class boundaries
+SCENE_SIZE = (512, 384)  # the generator's default frame size (width, height), no model's
 
 
 @dataclass
@@ -179,7 +180,7 @@ def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "
     )
 
 
-def generate_sequence(seed: int, frames: int, size: tuple[int, int] = (512, 384), fps: float = 10.0,
+def generate_sequence(seed: int, frames: int, size: tuple[int, int] = SCENE_SIZE, fps: float = 10.0,
                       facing: str | None = None, obstacles: bool | None = None) -> Iterator[SyntheticFrame]:
     """Temporally coherent frames of one world: the boat moves, rolls and turns, things drift."""
     world = make_world(np.random.default_rng([seed, 0]), size, facing, obstacles)
@@ -187,7 +188,7 @@ def generate_sequence(seed: int, frames: int, size: tuple[int, int] = (512, 384)
         yield render_frame(world, i / fps, np.random.default_rng([seed, 1, i]), f"{i:05d}", i)
 
 
-def generate_scenes(seed: int, frames: int, size: tuple[int, int] = (512, 384), facing: str | None = None,
+def generate_scenes(seed: int, frames: int, size: tuple[int, int] = SCENE_SIZE, facing: str | None = None,
                     obstacles: bool | None = None, start: int = 0, context: int = 0,
                     fps: float = 10.0) -> Iterator[SyntheticFrame]:
     """Independent frames, each of its own world (MaSTr1325-style); frame i depends on (seed, i) only.

@@ -29,7 +29,7 @@ from ...imageio import write_image
 from ...outputs import OutputFolder
 from .. import SYNTH_LAYOUTS, mods
 from ..datasets import LARS_CONTEXT_DIR, MASTR_CONTEXT_DIR, lars_context_name, mastr_context_name
-from .scene import IGNORE, SyntheticFrame, generate_scenes, generate_sequence
+from .scene import IGNORE, SCENE_SIZE, SyntheticFrame, generate_scenes, generate_sequence
 
 Progress = Callable[[int], None] | None
 
@@ -283,7 +283,7 @@ def write_rosbag(frames: Iterable[SyntheticFrame], path, fps: float = 10.0, prog
     return path
 
 
-def write_layout(layout: str, out, frames: int = 20, seed: int = 0, size: tuple[int, int] = (512, 384),
+def write_layout(layout: str, out, frames: int = 20, seed: int = 0, size: tuple[int, int] = SCENE_SIZE,
                  sequences: int = 2, fps: float = 10.0, context: int = 0, overwrite: bool = False,
                  progress: Callable[[int, int], None] | None = None) -> int:
     """``wasr synth``: ``frames`` generated scenes (mods: per sequence, of ``sequences``) of ``size``
