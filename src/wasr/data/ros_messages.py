@@ -70,11 +70,16 @@ FIELDS = {
     "vision_msgs/BoundingBox2D": "vision_msgs/Pose2D center\n\nfloat64 size_x\nfloat64 size_y\n",
     "vision_msgs/Pose2D": "vision_msgs/Point2D position\nfloat64 theta\n",
     "vision_msgs/Point2D": "float64 x\nfloat64 y\n",
+    "diagnostic_msgs/DiagnosticArray": "std_msgs/Header header\nDiagnosticStatus[] status\n",
+    "diagnostic_msgs/DiagnosticStatus": ("byte OK=0\nbyte WARN=1\nbyte ERROR=2\nbyte STALE=3\n\nbyte level\n"
+                                         "string name\nstring message\nstring hardware_id\nKeyValue[] values\n"),
+    "diagnostic_msgs/KeyValue": "string key\nstring value\n",
 }
 
 IMAGE, COMPRESSED = "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"
 IMU, CAMERA_INFO = "sensor_msgs/msg/Imu", "sensor_msgs/msg/CameraInfo"
 DETECTIONS, POLYGON = "vision_msgs/msg/Detection2DArray", "geometry_msgs/msg/PolygonStamped"
+DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
 IMAGE_ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
                "int64", "uint64", "string"}
@@ -305,3 +310,12 @@ def water_edge_message(scene: dict, stamp_header: dict) -> dict:
     return {"header": stamp_header,
             "polygon": {"points": [{"x": float(x), "y": float(y), "z": float(d) if d is not None else 0.0}
                                    for (x, y), d in zip(edge, distances)]}}
+
+
+def diagnostics_message(stamp_header: dict, name: str, level: int, text: str, values: dict,
+                        hardware_id: str = "") -> dict:
+    """A ``diagnostic_msgs/DiagnosticArray`` of one status: ``level`` 0 OK, 1 WARN, 2 ERROR, 3 STALE;
+    ``values`` as key-value strings."""
+    return {"header": stamp_header, "status": [{"level": level, "name": name, "message": text,
+                                                "hardware_id": hardware_id,
+                                                "values": [{"key": k, "value": str(v)} for k, v in values.items()]}]}
