@@ -1,4 +1,4 @@
-"""What the commands share: choices, the camera and angle options, sizes, progress bars, help panels."""
+"""What the commands share: choices, the model, camera and angle options, sizes, progress bars, help panels."""
 
 from __future__ import annotations
 
@@ -48,6 +48,23 @@ OFFSETS = typer.Option(OffsetSource.NONE, help="with --mods-json: the sequence's
                        "toolkit's table (toolkit) or the dataset's imu_offsets.json (file); none: only "
                        "--roll-offset/--pitch-offset", rich_help_panel=HOR)
 
+# Options of `wasr predict` and `wasr ros2`: the model and how it runs.
+WEIGHTS = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors), or 'published' (the card's "
+                       "released weights, with --model)", rich_help_panel=MOD)
+MODEL = typer.Option(None, help="registered model name (default: the one --weights holds)", rich_help_panel=MOD)
+RANDOM_WEIGHTS = typer.Option(False, help="run --model with random weights (for trying the pipeline)",
+                              rich_help_panel=MOD)
+BACKEND = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is float32 PyTorch), "
+                       "measured once per machine and model and cached", rich_help_panel=MOD)
+DEVICE = typer.Option(Device.auto, help="where the network runs (auto: cuda when there is one)", rich_help_panel=MOD)
+SIZE = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)", rich_help_panel=MOD)
+QUANTIZED = typer.Option(None, help="an int8 model `wasr quantize` wrote (its .xml), run by openvino-int8 "
+                         "(--backend auto or openvino-int8)", rich_help_panel=MOD)
+_ROTATION = ("quaternion x,y,z,w of the IMU frame in the camera's body frame (x forward, y left, z up); identity: "
+             "the IMU's axes are the camera's")
+IMU_ROTATION = typer.Option("0,0,0,1", help=f"bag: {_ROTATION}", rich_help_panel=BAG)
+TOPIC_IMU_ROTATION = typer.Option("0,0,0,1", help=_ROTATION, rich_help_panel=HOR)
+
 WORKERS = typer.Option(2, min=1, help="processes scoring frames in parallel")  # of `wasr demo` and `wasr evaluate`
 
 
@@ -69,6 +86,18 @@ def parse_size(text: str) -> tuple[int, int]:
     if width <= 0 or height <= 0:
         raise InputError(f"--size {text!r}: give the size as WIDTHxHEIGHT of positive whole numbers, e.g. 512x384")
     return width, height
+
+
+def open_detector(name: str, weights, backend, device, size, quantized):
+    """The Detector of the model options; says what ``--backend auto`` chose."""
+    from ..inference.detector import Detector
+
+    detector = Detector(name, weights, backend=backend.value, device=device.value,
+                        size=parse_size(size) if size else None, quantized=quantized)
+    if detector.trials:
+        cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
+        typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
+    return detector
 
 
 @contextmanager

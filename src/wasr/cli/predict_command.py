@@ -9,9 +9,10 @@ import typer
 
 from ..evaluation.options import OffsetSource
 from .app import app
-from .options import (BAG, CALIB, CLOCK_OFFSET, FRAME_TIMES, HOR, IMU_LOG, IMU_UNITS, MAX_GAP, MOD, MODS_JSON, OFFSETS,
-                      OUT, PITCH, PITCH_OFFSET, ROLL, ROLL_OFFSET, RUN, SEQUENCE, SRC, Backend, Device, MaskColours,
-                      SourceLayout, Units, angle_options, parse_size, progress_bar)
+from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, FRAME_TIMES, HOR, IMU_LOG, IMU_ROTATION, IMU_UNITS,
+                      MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
+                      ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
+                      Units, angle_options, open_detector, progress_bar)
 
 
 @app.command()
@@ -25,22 +26,13 @@ def predict(
     stride: int = typer.Option(1, min=1, help="keep every N-th frame of the source", rich_help_panel=SRC),
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (a live source runs "
                                              "until Ctrl-C otherwise)", rich_help_panel=SRC),
-    weights: Optional[str] = typer.Option(None, help="checkpoint (.pth, Lightning .ckpt or .safetensors), or "
-                                          "'published' (the card's released weights, with --model)",
-                                          rich_help_panel=MOD),
-    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)",
-                                        rich_help_panel=MOD),
-    random_weights: bool = typer.Option(False, help="run --model with random weights (for trying the pipeline)",
-                                        rich_help_panel=MOD),
-    backend: Backend = typer.Option(Backend.auto, help="auto: the fastest that agrees with float32 (torch is "
-                                    "float32 PyTorch), measured once per machine and model and cached",
-                                    rich_help_panel=MOD),
-    device: Device = typer.Option(Device.auto, help="where the network runs (auto: cuda when there is one)",
-                                  rich_help_panel=MOD),
-    size: Optional[str] = typer.Option(None, help="working size WIDTHxHEIGHT (default: the model card's)",
-                                       rich_help_panel=MOD),
-    quantized: Optional[Path] = typer.Option(None, help="an int8 model `wasr quantize` wrote (its .xml), run by "
-                                             "openvino-int8 (--backend auto or openvino-int8)", rich_help_panel=MOD),
+    weights: Optional[str] = WEIGHTS,
+    model: Optional[str] = MODEL,
+    random_weights: bool = RANDOM_WEIGHTS,
+    backend: Backend = BACKEND,
+    device: Device = DEVICE,
+    size: Optional[str] = SIZE,
+    quantized: Optional[Path] = QUANTIZED,
     imu_dir: Optional[Path] = typer.Option(None, help="horizon masks with the frames' names (MaSTr1325 style)",
                                            rich_help_panel=HOR),
     calib: Optional[Path] = CALIB,
@@ -73,9 +65,7 @@ def predict(
                                             "orientation at each image's stamp)", rich_help_panel=BAG),
     camera_info_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/CameraInfo topic (or --calib)",
                                                     rich_help_panel=BAG),
-    imu_rotation: str = typer.Option("0,0,0,1", help="bag: quaternion x,y,z,w of the IMU frame in the camera's "
-                                     "body frame (x forward, y left, z up); identity: the IMU's axes are the "
-                                     "camera's", rich_help_panel=BAG),
+    imu_rotation: str = IMU_ROTATION,
     overwrite: bool = typer.Option(False, help="replace outputs that an earlier run with other settings left in "
                                    "--out (only files wasr wrote are removed)", rich_help_panel=RUN),
     max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
@@ -86,7 +76,6 @@ def predict(
     A rerun into the same --out with the same settings continues where the last one stopped.
     Ctrl-C finishes the frame in hand and closes every output (how a camera or stream run ends).
     """
-    from ..inference.detector import Detector
     from ..inference.predict import predict as run_predict, prepare
     from ..inference.runs import process_age
     from ..inference.spec import PredictSpec
@@ -102,11 +91,7 @@ def predict(
         palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
         max_pixels=max_pixels)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
-    detector = Detector(name, weights, backend=backend.value, device=device.value,
-                        size=parse_size(size) if size else None, quantized=quantized)
-    if detector.trials:
-        cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
-        typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
+    detector = open_detector(name, weights, backend, device, size, quantized)
     with progress_bar(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else "")) as progress:
         run = run_predict(detector, spec, progress, opened)
     lines, problems, code = run.summary(out, detector.backend, process_age(), opened.resume)

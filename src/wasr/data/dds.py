@@ -5,7 +5,7 @@ the type ``sensor_msgs::msg::dds_::Image_`` (rmw_cyclonedds_cpp's mapping), its 
 (XCDR1, little endian) as ROS 2 writes them.  The DDS types are derived from
 :data:`wasr.data.ros_messages.FIELDS`, the one copy of the layouts the bag writer uses too, so a
 message the builders of :mod:`.ros_messages` make (a dict) is written to a bag or published alike.
-uint8[] fields are ``bytes`` (read and written as one block, not a list of numbers).
+uint8[] fields are ``bytes``, read and written as one block (:func:`_as_blocks`).
 
 The domain is ``ROS_DOMAIN_ID`` (0 unset), the network configuration ``CYCLONEDDS_URI``, read by
 Cyclone DDS itself, as for every ROS 2 node on Cyclone DDS.  QoS as ROS 2's presets: inputs
@@ -84,7 +84,7 @@ def message_class(msgtype: str) -> type:
     idl, t = _idl()
     short = ros._short(msgtype) if msgtype.count("/") == 2 else msgtype
     package, _, name_only = short.partition("/")
-    annotations, defaults, nested = {}, {}, {}
+    annotations, defaults, nested, blocks = {}, {}, {}, []
     for name, kind, length, default in _fields(short):
         if kind in _PRIMITIVE or kind == "string":
             element = str if kind == "string" else (bool if kind == "bool" else getattr(t, _PRIMITIVE[kind]))
@@ -94,7 +94,8 @@ def message_class(msgtype: str) -> type:
             element, value = message_class(kind if "/" in kind else f"{package}/{kind}"), None
             nested[name] = (element, length is not None)
         if length == -1 and kind in ("uint8", "byte"):
-            annotations[name], defaults[name] = bytes, dataclasses.field(default=b"")
+            blocks.append(name)
+            annotations[name], defaults[name] = t.sequence[t.uint8], dataclasses.field(default=b"")
         elif length == -1:
             annotations[name], defaults[name] = t.sequence[element], dataclasses.field(default_factory=list)
         elif length is not None:
@@ -110,7 +111,22 @@ def message_class(msgtype: str) -> type:
                           lambda namespace: namespace.update(body))
     cls = dataclasses.dataclass(cls)
     _NESTED[cls] = nested
+    if blocks:
+        _as_blocks(cls, blocks)
     return cls
+
+
+def _as_blocks(cls: type, names: list[str]) -> None:
+    """The fast path for uint8[]: ``bytes`` read and written as one block.  The binding's machine for a
+    sequence<uint8> packs and unpacks a Python int per byte (about 0.3 s for a 1280x720 rgb8 image);
+    its machine for ``bytes`` writes the same CDR (a uint32 length, the bytes) but cannot describe the
+    type to XTypes, so the type keeps its sequence<uint8> declaration and only the machines are swapped."""
+    from cyclonedds.idl._machinery import BytesMachine
+
+    cls.__idl__.populate()
+    for machine in (cls.__idl__.v1_machine, cls.__idl__.v2_machine):
+        for name in names:
+            machine.members_machines[name] = BytesMachine()
 
 
 def _build(cls: type, value):
@@ -122,7 +138,7 @@ def _build(cls: type, value):
             kind, many = nested[name]
             fields[name] = [_build(kind, v) for v in item] if many else _build(kind, item)
         else:
-            fields[name] = bytes(item) if cls.__annotations__[name] is bytes else item
+            fields[name] = bytes(item) if isinstance(item, (bytearray, memoryview)) else item
     return cls(**fields)
 
 
@@ -135,12 +151,28 @@ def to_message(msgtype: str, value):
 def _qos(reliable: bool, depth: int):
     from cyclonedds.core import Policy
     from cyclonedds.qos import Qos
+    from cyclonedds.util import duration
 
-    reliability = Policy.Reliability.Reliable(max_blocking_time=0.1) if reliable else Policy.Reliability.BestEffort
+    reliability = Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable else Policy.Reliability.BestEffort
     return Qos(reliability, Policy.History.KeepLast(depth), Policy.Durability.Volatile)
 
 
 SENSOR_DATA, LATEST = (False, 5), (True, 1)  # (reliable, depth): rclcpp's SensorDataQoS; reliable keep last 1
+
+
+class Writer:
+    """``writer(message)`` publishes a builder's dict or a :func:`message_class` object; ``matched``: the
+    readers it reaches now."""
+
+    def __init__(self, writer, msgtype: str):
+        self._writer, self.msgtype = writer, msgtype
+
+    def __call__(self, message) -> None:
+        self._writer.write(to_message(self.msgtype, message))
+
+    @property
+    def matched(self) -> int:
+        return self._writer.get_publication_matched_status().current_count
 
 
 class Participant:
@@ -161,18 +193,19 @@ class Participant:
             self._topics[topic] = Topic(self._participant, topic_name(topic), message_class(msgtype))
         return self._topics[topic]
 
-    def writer(self, topic: str, msgtype: str, qos=LATEST) -> Callable[[object], None]:
-        """``publish(message)`` on ``topic`` (a builder's dict or a :func:`message_class` object)."""
+    def writer(self, topic: str, msgtype: str, qos=LATEST) -> Writer:
+        """A :class:`Writer` of ``topic``."""
         from cyclonedds.pub import DataWriter
 
         writer = DataWriter(self._participant, self._topic(topic, msgtype), qos=_qos(*qos))
         self._entities.append(writer)
-        return lambda message: writer.write(to_message(msgtype, message))
+        return Writer(writer, msgtype)
 
     def reader(self, topic: str, msgtype: str, on_message: Callable[[object], None],
-               on_error: Callable[[Exception], None], qos=SENSOR_DATA) -> None:
+               on_error: Callable[[Exception], None], qos=SENSOR_DATA) -> Callable[[], None]:
         """Call ``on_message(message)`` from Cyclone DDS's thread for every sample of ``topic``, and
-        ``on_error(error)`` for samples that do not deserialize (they are dropped)."""
+        ``on_error(error)`` for samples that do not deserialize (they are dropped), until the returned
+        ``unsubscribe()``."""
         from cyclonedds.core import Listener
         from cyclonedds.sub import DataReader, InvalidSample
 
@@ -189,8 +222,16 @@ class Participant:
                     if not isinstance(sample, InvalidSample):
                         on_message(sample)
 
-        self._entities.append(DataReader(self._participant, self._topic(topic, msgtype), qos=_qos(*qos),
-                                         listener=Listener(on_data_available=available)))
+        reader = DataReader(self._participant, self._topic(topic, msgtype), qos=_qos(*qos),
+                            listener=Listener(on_data_available=available))
+        self._entities.append(reader)
+
+        def unsubscribe() -> None:
+            if reader in self._entities:
+                self._entities.remove(reader)
+                reader.__del__()  # dds_delete: waits for a callback in progress
+
+        return unsubscribe
 
     def close(self) -> None:
         """Leave the domain: its readers stop calling back (idempotent)."""

@@ -10,6 +10,7 @@ interpolated with its max-gap rule), and the camera from a ``CameraInfo`` topic.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -208,12 +209,14 @@ def camera_calibration(bag: Bag, topic: str) -> Calibration:
 
 class BagWriter:
     """An MCAP file with the ``ros2`` profile and Jazzy's definitions, written under a temporary
-    name and renamed into place when the ``with`` block ends without an error."""
+    name and renamed into place when the ``with`` block ends without an error.  Messages are a
+    builder's dicts (:mod:`.ros_messages`) or read messages; several threads may write."""
 
     def __init__(self, path):
         self.path = Path(path)
         self._temporary = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
         self._schemas = {}
+        self._lock = threading.Lock()
 
     def __enter__(self) -> BagWriter:
         try:
@@ -227,15 +230,20 @@ class BagWriter:
 
     def write(self, topic: str, msgtype: str, message: dict, stamp: int) -> None:
         """One message on ``topic``, logged (and published) at ``stamp`` ns."""
-        if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._writer.register_msgdef(msgtype, ros.definition(msgtype))
-        self._writer.write_message(topic, self._schemas[msgtype], message, log_time=stamp, publish_time=stamp)
+        with self._lock:
+            if msgtype not in self._schemas:
+                self._schemas[msgtype] = self._writer.register_msgdef(msgtype, ros.definition(msgtype))
+            self._writer.write_message(topic, self._schemas[msgtype], message, log_time=stamp, publish_time=stamp)
 
     def __exit__(self, kind, error, traceback) -> None:
         self.close(keep=kind is None)
 
     def close(self, keep: bool = True) -> None:
         """Finish the file and rename it into place (``keep``), or drop it."""
+        with self._lock:
+            self._close(keep)
+
+    def _close(self, keep: bool) -> None:
         try:
             if keep:
                 self._writer.finish()

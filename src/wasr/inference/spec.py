@@ -101,7 +101,6 @@ class PredictSpec:
 def _bag_options(source, image_topic, imu_topic, camera_info_topic, calib, imu_rotation, imu_dir, angles,
                  camera_height, frame_times):
     """A bag's topics and camera-IMU rotation; the options for other sources refused."""
-    from ..data.ros_messages import rotation_matrix
     from ..geometry.imu import Offsets
     from .sources.bag import BagOptions
 
@@ -118,16 +117,23 @@ def _bag_options(source, image_topic, imu_topic, camera_info_topic, calib, imu_r
     if angles.clock_offset and imu_topic is None:
         raise InputError(f"--clock-offset {angles.clock_offset:g}: shifts the image stamps to the IMU's clock; "
                          "give --imu-topic")
+    return BagOptions(image_topic, imu_topic, camera_info_topic, calib, parse_rotation(imu_rotation),
+                      Offsets(angles.roll_offset, angles.pitch_offset), angles.max_gap, camera_height,
+                      angles.clock_offset)
+
+
+def parse_rotation(text: str) -> tuple[float, float, float, float]:
+    """``--imu-rotation`` 'x,y,z,w' -> the quaternion; refused when it is not one."""
+    from ..data.ros_messages import rotation_matrix
+
     try:
-        mount = tuple(float(v) for v in imu_rotation.split(","))
+        mount = tuple(float(v) for v in text.split(","))
     except ValueError:
         mount = ()
     if len(mount) != 4:
-        raise InputError(f"--imu-rotation {imu_rotation!r}: give a quaternion x,y,z,w, e.g. 0,0,0,1")
+        raise InputError(f"--imu-rotation {text!r}: give a quaternion x,y,z,w, e.g. 0,0,0,1")
     try:
         rotation_matrix(mount)
     except InputError as e:
-        raise InputError(f"--imu-rotation {imu_rotation!r}: {e}") from None
-    return BagOptions(image_topic, imu_topic, camera_info_topic, calib, mount,
-                      Offsets(angles.roll_offset, angles.pitch_offset), angles.max_gap, camera_height,
-                      angles.clock_offset)
+        raise InputError(f"--imu-rotation {text!r}: {e}") from None
+    return mount

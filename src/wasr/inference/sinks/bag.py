@@ -20,6 +20,18 @@ TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/w
           "water_edge": "/wasr/water_edge"}
 
 
+def result_messages(frame, detection, frame_id: str | None = None) -> dict[str, tuple[str, dict]]:
+    """{labels, overlay, obstacles, water_edge: (message type, message)} of a frame with a ``stamp`` and a
+    ``frame_id`` in its record, with its header (``frame_id``: another frame's name instead)."""
+    scene = detection.scene.to_dict()
+    header = ros.header(frame.record["stamp"], frame_id or frame.record["frame_id"])
+    overlay = detection_overlay(frame.image, detection.labels, detection.scene)
+    return {"labels": (ros.IMAGE, ros.image_message(detection.labels, header, "mono8")),
+            "overlay": (ros.COMPRESSED, ros.compressed_message(overlay, header)),
+            "obstacles": (ros.DETECTIONS, ros.detections_message(scene, header)),
+            "water_edge": (ros.POLYGON, ros.water_edge_message(scene, header))}
+
+
 @register_sink("bag")
 class OutputBag(Sink):
     def __init__(self, target: Target):
@@ -32,13 +44,8 @@ class OutputBag(Sink):
         self._writer = BagWriter(self.path).__enter__()
 
     def write(self, frame, detection) -> None:
-        stamp, scene = frame.record["stamp"], detection.scene.to_dict()
-        header = ros.header(stamp, frame.record["frame_id"])
-        overlay = detection_overlay(frame.image, detection.labels, detection.scene)
-        self._writer.write(TOPICS["labels"], ros.IMAGE, ros.image_message(detection.labels, header, "mono8"), stamp)
-        self._writer.write(TOPICS["overlay"], ros.COMPRESSED, ros.compressed_message(overlay, header), stamp)
-        self._writer.write(TOPICS["obstacles"], ros.DETECTIONS, ros.detections_message(scene, header), stamp)
-        self._writer.write(TOPICS["water_edge"], ros.POLYGON, ros.water_edge_message(scene, header), stamp)
+        for name, (msgtype, message) in result_messages(frame, detection).items():
+            self._writer.write(TOPICS[name], msgtype, message, frame.record["stamp"])
 
     def commit(self) -> None:
         self._writer.close()

@@ -49,6 +49,21 @@ class BagOptions:
                 "camera_height": self.camera_height} | ({"clock_offset": self.clock_offset} if self.clock_offset else {})
 
 
+def check_topics(config, options: BagOptions, has: str = "") -> None:
+    """Refuse topics that do not give what the model (``config``, its card) and the options need: a horizon for
+    an IMU model, the camera for the IMU, the IMU for metres; ``has``: what the topics are, for messages."""
+    if options.calibration is not None and options.camera_info_topic is not None:
+        raise InputError("give the camera one way: --camera-info-topic or --calib")
+    camera = options.calibration is not None or options.camera_info_topic is not None
+    if config.imu and (options.imu_topic is None or not camera):
+        raise BagError(f"{config.name} needs a horizon for every frame: give --imu-topic and --camera-info-topic "
+                       f"(or --calib); {has}or use the model without IMU input ({config.pair!r})")
+    if options.camera_height is not None and options.imu_topic is None:
+        raise InputError("--camera-height needs the camera's roll and pitch: give --imu-topic (and the camera)")
+    if options.imu_topic is not None and not camera:
+        raise InputError(f"--imu-topic {options.imu_topic} needs the camera: give --camera-info-topic or --calib")
+
+
 def open_bag(config, source, options: BagOptions | None) -> Bag:
     """The bag, with its image topic, and for an IMU model (``config``, its card) its IMU and camera
     topics, checked before any model is built; what is missing is named with the bag's topics."""
@@ -58,17 +73,7 @@ def open_bag(config, source, options: BagOptions | None) -> Bag:
         raise BagError(f"{source}: give the image topic to predict (--image-topic); the bag's image topics: "
                        f"{', '.join(images) or 'none'}")
     bag.require(options.image_topic, (ros.IMAGE, ros.COMPRESSED), "--image-topic")
-    if options.calibration is not None and options.camera_info_topic is not None:
-        raise InputError("give the camera one way: --camera-info-topic or --calib")
-    camera = options.calibration is not None or options.camera_info_topic is not None
-    if config.imu and (options.imu_topic is None or not camera):
-        raise BagError(f"{config.name} needs a horizon for every frame: give --imu-topic and --camera-info-topic "
-                       f"(or --calib); {bag.path} has the topics {bag.listing()}; or use the model without IMU "
-                       f"input ({config.pair!r})")
-    if options.camera_height is not None and options.imu_topic is None:
-        raise InputError("--camera-height needs the camera's roll and pitch: give --imu-topic (and the camera)")
-    if options.imu_topic is not None and not camera:
-        raise InputError(f"--imu-topic {options.imu_topic} needs the camera: give --camera-info-topic or --calib")
+    check_topics(config, options, f"{bag.path} has the topics {bag.listing()}; ")
     return bag
 
 
