@@ -323,12 +323,56 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
     assert bag.topics["/wasr/obstacles"] == ros.DETECTIONS and bag.counts["/wasr/overlay/compressed"] == 1
 
 
+def test_foxglove_live_view():
+    """A Foxglove client on 127.0.0.1 sees the channels advertised and receives the frame's annotations."""
+    pytest.importorskip("foxglove")
+    aiohttp = pytest.importorskip("aiohttp")
+    import asyncio
+    import json
+    import struct
+
+    node = Node(detector("wasr_resnet18"), NodeSpec(foxglove="127.0.0.1:0"))
+    peer = Peer({"/camera/image_raw": ros.IMAGE})
+    thread, stop, results = start(node)
+
+    async def client():
+        async with aiohttp.ClientSession() as session, session.ws_connect(
+                f"ws://127.0.0.1:{node.foxglove.port}", protocols=["foxglove.sdk.v1"]) as ws:
+            channels = {}
+            while len(channels) < 4:
+                message = json.loads((await ws.receive(timeout=10)).data)
+                if message["op"] == "advertise":
+                    channels |= {c["topic"]: c for c in message["channels"]}
+            await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 7, "channelId": channels["/wasr/obstacles"]["id"]}]}))
+            await asyncio.sleep(0.3)
+            peer.writers["/camera/image_raw"](ros.image_message(scene(1), ros.header(T0, "cam"), "rgb8"))
+            while True:
+                message = await ws.receive(timeout=20)
+                if message.type == aiohttp.WSMsgType.BINARY and message.data[0] == 1:
+                    return channels, struct.unpack_from("<IQ", message.data, 1)
+
+    try:
+        until(lambda: node.foxglove is not None)
+        peer.matched()
+        channels, (subscription, log_time) = asyncio.run(client())
+    finally:
+        stop.requested = True
+        thread.join(10)
+        peer.participant.close()
+    assert set(channels) == {"/wasr/image", "/wasr/overlay", "/wasr/obstacles", "/wasr/water_edge"}
+    assert channels["/wasr/obstacles"]["schemaName"] == "foxglove.ImageAnnotations"
+    assert channels["/wasr/image"]["schemaName"] == "foxglove.CompressedImage"
+    assert subscription == 7 and log_time == T0 and results["run"].written == 1
+
+
 @pytest.mark.parametrize("args, message", [
     (["--namespace", "1wasr"], "not a ROS 2 name"),
     (["--record", "run.bag"], "name it FILE.mcap"),
     (["--model", "wasr_resnet18_imu"], "needs a horizon for every frame"),
     (["--imu-topic", "/imu"], "needs the camera"),
     (["--imu-rotation", "0,0,0,0"], "no length"),
+    (["--foxglove", "localhost:port"], "give [HOST:]PORT"),
 ])
 def test_cli_refuses(args, message):
     from typer.testing import CliRunner

@@ -43,6 +43,8 @@ def ros2(
                                            rich_help_panel=OUTPUTS),
     record: Optional[Path] = typer.Option(None, help="also write inputs and outputs to this MCAP bag, finished on "
                                           "stop", rich_help_panel=OUTPUTS),
+    foxglove: Optional[str] = typer.Option(None, help="[HOST:]PORT: also serve a Foxglove live view there "
+                                           "(host 127.0.0.1 unless given)", rich_help_panel=OUTPUTS),
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (default: run until "
                                              "Ctrl-C or SIGTERM)", rich_help_panel=RUN),
 ) -> None:
@@ -58,11 +60,12 @@ def ros2(
     name = model_to_run(weights, model, random_weights)
     spec = NodeSpec.from_options(image_topic, camera_info_topic, imu_topic, calib, imu_rotation, roll_offset,
                                  pitch_offset, max_gap, camera_height, clock_offset, namespace=namespace,
-                                 frame_id=frame_id, record=record, max_frames=max_frames)
+                                 frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
+    view = f"; Foxglove live view on ws://{foxglove if ':' in foxglove else '127.0.0.1:' + foxglove}" if foxglove else ""
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
-               f"(domain {node.participant.domain_id}); Ctrl-C stops")
+               f"(domain {node.participant.domain_id}){view}; Ctrl-C stops")
     run = node.run()
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "

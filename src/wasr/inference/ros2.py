@@ -35,13 +35,14 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS
 class NodeSpec:
     """A node: its input ``topics`` (:class:`~.sources.bag.BagOptions`; the image topic a ``.../compressed``
     one for CompressedImage), the output ``namespace``, the outputs' ``frame_id`` (None: the input's),
-    ``record`` (an ``.mcap`` file), ``max_frames`` (None: until stopped), ``silent_s`` (no image for this
+    ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`), ``max_frames`` (None: until stopped), ``silent_s`` (no image for this
     long is reported), ``imu_wait_s`` (how long a frame waits for the IMU sample after its stamp)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
     frame_id: str | None = None
     record: Path | None = None
+    foxglove: str | None = None
     max_frames: int | None = None
     silent_s: float = 2.0
     imu_wait_s: float = 0.2
@@ -59,6 +60,10 @@ class NodeSpec:
                 raise InputError(f"--record {self.record}: the recording is an MCAP bag; name it FILE.mcap")
         if self.max_frames is not None and self.max_frames < 1:
             raise InputError(f"--max-frames {self.max_frames}: give 1 or more")
+        if self.foxglove is not None:
+            from .sinks.foxglove import address
+
+            address(self.foxglove)
 
     @classmethod
     def from_options(cls, image_topic="/camera/image_raw", camera_info_topic=None, imu_topic=None, calib=None,
@@ -108,10 +113,11 @@ class Node:
 
         self.detector, self.spec = detector, spec
         self.participant = Participant()
-        self.counts = None
+        self.counts = self.foxglove = None  # the run's counts and live view, once it runs
 
     def run(self, stop: loop.StopOnSignal | None = None) -> PredictRun:
         from ..data.rosbag import BagWriter
+        from .sinks.foxglove import Foxglove, address
         from .sinks.topics import Publish, Record
         from .sources.topics import TopicSource
 
@@ -125,6 +131,9 @@ class Node:
                 sinks = [Publish(self.participant, spec.namespace, spec.frame_id, source.counts,
                                  lambda frame: source.arrived)] + ([Record(bag, spec.namespace, spec.frame_id)]
                                                                    if bag else [])
+                if spec.foxglove is not None:
+                    self.foxglove = Foxglove(*address(spec.foxglove))
+                    sinks.append(self.foxglove)
                 done = threading.Event()
                 reporter = threading.Thread(target=self._report, args=(done,), daemon=True, name="wasr-diagnostics")
                 reporter.start()
