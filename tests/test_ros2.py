@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -94,12 +95,23 @@ def detector(model="wasr_resnet18_imu", delay=0.0):
     return found
 
 
-def start(node: Node):
-    """The node's run in a thread; returns (thread, stop, results)."""
+@contextmanager
+def running(node: Node, inputs: dict):
+    """The node's run in a thread and a :class:`Peer` with writers of ``inputs``; yields (peer, results), whose
+    ``run`` is the node's once it ended (by its max_frames; stopped when the block ends otherwise)."""
     stop, results = StopOnSignal(), {}
     thread = threading.Thread(target=lambda: results.setdefault("run", node.run(stop)), daemon=True)
     thread.start()
-    return thread, stop, results
+    peer = Peer(inputs)
+    try:
+        yield peer, results
+        if node.spec.max_frames is not None:
+            thread.join(10)
+    finally:
+        stop.requested = True
+        thread.join(10)
+        peer.participant.close()
+    assert not thread.is_alive() and "run" in results
 
 
 def scene(index: int) -> np.ndarray:
@@ -162,9 +174,8 @@ def test_outputs_equal_wasr_predict(tmp_path):
     spec = NodeSpec(BagOptions("/camera/image_raw", "/imu/data", "/camera/camera_info", camera_height=2.0),
                     max_frames=3)
     node = Node(found, spec)
-    peer = Peer({"/camera/image_raw": ros.IMAGE, "/imu/data": ros.IMU, "/camera/camera_info": ros.CAMERA_INFO})
-    thread, stop, results = start(node)
-    try:
+    inputs = {"/camera/image_raw": ros.IMAGE, "/imu/data": ros.IMU, "/camera/camera_info": ros.CAMERA_INFO}
+    with running(node, inputs) as (peer, results):
         peer.matched()
         peer.writers["/camera/camera_info"](info)
         for stamp, q in imu:
@@ -173,15 +184,10 @@ def test_outputs_equal_wasr_predict(tmp_path):
         for count, (stamp, rgb) in enumerate(frames, start=1):
             peer.writers["/camera/image_raw"](ros.image_message(rgb, ros.header(stamp, "camera_optical"), "rgb8"))
             peer.wait("/wasr/labels", count)
-        thread.join(10)
-        assert not thread.is_alive() and results["run"].written == 3 and not results["run"].failed
         for topic in ("/wasr/overlay/compressed", "/wasr/obstacles", "/wasr/water_edge"):
             assert [ros.stamp_ns(m.header) for m in peer.wait(topic, 3)] == [s for s, _ in frames], topic
         labels = peer.wait("/wasr/labels", 3)
-    finally:
-        stop.requested = True
-        thread.join(10)
-        peer.participant.close()
+    assert results["run"].written == 3 and not results["run"].failed
     assert [ros.stamp_ns(m.header) for m in labels] == [s for s, _ in frames]
     assert {m.header.frame_id for m in labels} == {"camera_optical"} and labels[0].encoding == "mono8"
     assert node.counts.received == 3 and node.counts.dropped == 0 and not node.counts.malformed
@@ -210,9 +216,7 @@ def test_compressed_and_malformed_messages():
     """CompressedImage on a .../compressed topic; malformed images and IMU samples are counted and skipped."""
     found = detector("wasr_resnet18")
     node = Node(found, NodeSpec(BagOptions("/cam/image/compressed"), max_frames=1))
-    peer = Peer({"/cam/image/compressed": ros.COMPRESSED})
-    thread, stop, results = start(node)
-    try:
+    with running(node, {"/cam/image/compressed": ros.COMPRESSED}) as (peer, results):
         peer.matched()
         publish = peer.writers["/cam/image/compressed"]
         publish({"header": ros.header(T0, "cam"), "format": "tiff", "data": b"II*\x00"})  # not jpeg or png
@@ -221,11 +225,6 @@ def test_compressed_and_malformed_messages():
         until(lambda: sum(node.counts.malformed.values()) == 2)
         publish(ros.compressed_message(scene(1), ros.header(T0 + 2, "cam"), "png"))
         labels = peer.wait("/wasr/labels", 1)
-        thread.join(10)
-    finally:
-        stop.requested = True
-        thread.join(10)
-        peer.participant.close()
     assert node.counts.malformed == {"/cam/image/compressed": 2} and results["run"].written == 1
     assert ros.stamp_ns(labels[0].header) == T0 + 2
     want = found.detect(scene(1)).labels
@@ -237,9 +236,8 @@ def test_malformed_imu_and_image_are_skipped():
     are logged, counted and skipped; the node goes on."""
     node = Node(detector("wasr_resnet18"), NodeSpec(BagOptions("/camera/image_raw", "/imu", calibration=None,
                                                                camera_info_topic="/info"), max_frames=1))
-    peer = Peer({"/camera/image_raw": ros.IMAGE, "/imu": ros.IMU, "/info": ros.CAMERA_INFO})
-    thread, stop, results = start(node)
-    try:
+    inputs = {"/camera/image_raw": ros.IMAGE, "/imu": ros.IMU, "/info": ros.CAMERA_INFO}
+    with running(node, inputs) as (peer, results):
         peer.matched()
         good = ros.image_message(scene(0), ros.header(T0, "cam"), "rgb8")
         peer.writers["/camera/image_raw"](good | {"step": 1000})
@@ -256,11 +254,6 @@ def test_malformed_imu_and_image_are_skipped():
         time.sleep(0.2)
         peer.writers["/camera/image_raw"](good)
         peer.wait("/wasr/labels", 1)
-        thread.join(10)
-    finally:
-        stop.requested = True
-        thread.join(10)
-        peer.participant.close()
     assert node.counts.malformed == {"/camera/image_raw": 2, "/imu": 2, "/info": 1}
     assert results["run"].written == 1 and not results["run"].failed
 
@@ -268,9 +261,7 @@ def test_malformed_imu_and_image_are_skipped():
 def test_slow_inference_drops_frames_keeps_newest():
     """Frames published faster than inference are dropped (counted), never queued: the newest is run next."""
     node = Node(detector("wasr_resnet18", delay=0.6), NodeSpec(max_frames=2))
-    peer = Peer({"/camera/image_raw": ros.IMAGE})
-    thread, stop, results = start(node)
-    try:
+    with running(node, {"/camera/image_raw": ros.IMAGE}) as (peer, results):
         peer.matched()
         publish = peer.writers["/camera/image_raw"]
         publish(ros.image_message(scene(0), ros.header(T0, "cam"), "rgb8"))
@@ -280,11 +271,6 @@ def test_slow_inference_drops_frames_keeps_newest():
             publish(ros.image_message(scene(i % 3), ros.header(T0 + i, "cam"), "rgb8"))
             time.sleep(0.02)
         labels = peer.wait("/wasr/labels", 2)
-        thread.join(10)
-    finally:
-        stop.requested = True
-        thread.join(10)
-        peer.participant.close()
     assert [ros.stamp_ns(m.header) for m in labels] == [T0, T0 + 8]
     assert node.counts.received == 9 and node.counts.dropped == 7 and results["run"].written == 2
 
@@ -309,15 +295,20 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
         assert label.header.frame_id == "boat" and ros.stamp_ns(label.header) == T0
         after = peer.wait("/diagnostics", len(peer.got["/diagnostics"]) + 1, timeout=5)[-1].status[0]
         assert {v.key: v.value for v in after.values}["frames out"] == "1"
+        assert process.stdout.readline().startswith("wasr ros2: wasr_resnet18 (torch) on /camera/image_raw")
         started = time.monotonic()
         process.send_signal(signal.SIGINT)
+        summary = process.stdout.readline()  # after the node stopped: outputs final, participant gone
+        stopped = time.monotonic() - started
         code = process.wait(timeout=10)
-        assert time.monotonic() - started < 2.0 and code in (0, 130), process.stdout.read()
+        ended = time.monotonic() - started
     finally:
         if process.poll() is None:
             process.kill()
         peer.participant.close()
-    assert "1 frames in, 1 out, 0 dropped" in process.stdout.read()
+    assert code in (0, 130) and stopped < 2.0, (code, stopped)
+    assert ended < 4.0  # the interpreter's teardown (PyTorch's) adds 0.5 to 1 s; more on a loaded machine
+    assert summary.startswith("1 frames in, 1 out, 0 dropped")
     bag = Bag(record)
     assert bag.counts["/camera/image_raw"] == 1 and bag.counts["/wasr/labels"] == 1
     assert bag.topics["/wasr/obstacles"] == ros.DETECTIONS and bag.counts["/wasr/overlay/compressed"] == 1
@@ -332,10 +323,8 @@ def test_foxglove_live_view():
     import struct
 
     node = Node(detector("wasr_resnet18"), NodeSpec(foxglove="127.0.0.1:0"))
-    peer = Peer({"/camera/image_raw": ros.IMAGE})
-    thread, stop, results = start(node)
 
-    async def client():
+    async def client(peer):
         async with aiohttp.ClientSession() as session, session.ws_connect(
                 f"ws://127.0.0.1:{node.foxglove.port}", protocols=["foxglove.sdk.v1"]) as ws:
             channels = {}
@@ -352,14 +341,10 @@ def test_foxglove_live_view():
                 if message.type == aiohttp.WSMsgType.BINARY and message.data[0] == 1:
                     return channels, struct.unpack_from("<IQ", message.data, 1)
 
-    try:
+    with running(node, {"/camera/image_raw": ros.IMAGE}) as (peer, results):
         until(lambda: node.foxglove is not None)
         peer.matched()
-        channels, (subscription, log_time) = asyncio.run(client())
-    finally:
-        stop.requested = True
-        thread.join(10)
-        peer.participant.close()
+        channels, (subscription, log_time) = asyncio.run(client(peer))
     assert set(channels) == {"/wasr/image", "/wasr/overlay", "/wasr/obstacles", "/wasr/water_edge"}
     assert channels["/wasr/obstacles"]["schemaName"] == "foxglove.ImageAnnotations"
     assert channels["/wasr/image"]["schemaName"] == "foxglove.CompressedImage"

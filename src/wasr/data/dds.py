@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import threading
 import types
 from collections.abc import Callable
 from functools import cache
@@ -157,6 +158,7 @@ def _qos(reliable: bool, depth: int):
     return Qos(reliability, Policy.History.KeepLast(depth), Policy.Durability.Volatile)
 
 
+_CREATING = threading.Lock()  # the binding's topic creation (its type registration) is not safe in two threads at once
 SENSOR_DATA, LATEST = (False, 5), (True, 1)  # (reliable, depth): rclcpp's SensorDataQoS; reliable keep last 1
 
 
@@ -189,9 +191,10 @@ class Participant:
     def _topic(self, topic: str, msgtype: str):
         from cyclonedds.topic import Topic
 
-        if topic not in self._topics:
-            self._topics[topic] = Topic(self._participant, topic_name(topic), message_class(msgtype))
-        return self._topics[topic]
+        with _CREATING:
+            if topic not in self._topics:
+                self._topics[topic] = Topic(self._participant, topic_name(topic), message_class(msgtype))
+            return self._topics[topic]
 
     def writer(self, topic: str, msgtype: str, qos=LATEST) -> Writer:
         """A :class:`Writer` of ``topic``."""
