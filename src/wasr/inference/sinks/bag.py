@@ -10,6 +10,8 @@ Written under a temporary name, renamed at commit."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from ...data import ros_messages as ros
 from ...data.rosbag import BagWriter
 from ...viz import detection_overlay
@@ -20,16 +22,17 @@ TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/w
           "water_edge": "/wasr/water_edge"}
 
 
-def result_messages(frame, detection, frame_id: str | None = None) -> dict[str, tuple[str, dict]]:
-    """{labels, overlay, obstacles, water_edge: (message type, message)} of a frame with a ``stamp`` and a
+def result_messages(frame, detection, frame_id: str | None = None) -> Iterator[tuple[str, str, dict]]:
+    """(name, message type, message) of labels, obstacles, water_edge and overlay, each made when asked for (the
+    labels first: a live sink sends them before the overlay is drawn), for a frame with a ``stamp`` and a
     ``frame_id`` in its record, with its header (``frame_id``: another frame's name instead)."""
-    scene = detection.scene.to_dict()
     header = ros.header(frame.record["stamp"], frame_id or frame.record["frame_id"])
+    yield "labels", ros.IMAGE, ros.image_message(detection.labels, header, "mono8")
+    scene = detection.scene.to_dict()
+    yield "obstacles", ros.DETECTIONS, ros.detections_message(scene, header)
+    yield "water_edge", ros.POLYGON, ros.water_edge_message(scene, header)
     overlay = detection_overlay(frame.image, detection.labels, detection.scene)
-    return {"labels": (ros.IMAGE, ros.image_message(detection.labels, header, "mono8")),
-            "overlay": (ros.COMPRESSED, ros.compressed_message(overlay, header)),
-            "obstacles": (ros.DETECTIONS, ros.detections_message(scene, header)),
-            "water_edge": (ros.POLYGON, ros.water_edge_message(scene, header))}
+    yield "overlay", ros.COMPRESSED, ros.compressed_message(overlay, header)
 
 
 @register_sink("bag")
@@ -44,7 +47,7 @@ class OutputBag(Sink):
         self._writer = BagWriter(self.path).__enter__()
 
     def write(self, frame, detection) -> None:
-        for name, (msgtype, message) in result_messages(frame, detection).items():
+        for name, msgtype, message in result_messages(frame, detection):
             self._writer.write(TOPICS[name], msgtype, message, frame.record["stamp"])
 
     def commit(self) -> None:

@@ -40,7 +40,7 @@ class Publish(Sink):
         return False
 
     def write(self, frame, detection) -> None:
-        for name, (_, message) in result_messages(frame, detection, self.frame_id).items():
+        for name, _, message in result_messages(frame, detection, self.frame_id):
             self._publish[name](message)
         self.counts.published += 1
         self.counts.latencies.append(time.monotonic() - self.arrived(frame))
@@ -60,7 +60,7 @@ class Record(Sink):
         return False
 
     def write(self, frame, detection) -> None:
-        for name, (msgtype, message) in result_messages(frame, detection, self.frame_id).items():
+        for name, msgtype, message in result_messages(frame, detection, self.frame_id):
             self.bag.write(self.topics[name], msgtype, message, frame.record["stamp"])
 
     def commit(self) -> None:
