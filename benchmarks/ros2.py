@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/ros2.py transport
     .venv/bin/python benchmarks/ros2.py live --model wasr_resnet18_imu --fps 10 --seconds 30
 
-Every participant runs on loopback only (the Cyclone DDS configuration of tests/test_ros2.py:
-127.0.0.1, multicast off, 127.0.0.1 the only peer) in a domain of its own.
+Every participant runs on loopback only (:data:`wasr.data.dds.LOOPBACK`: 127.0.0.1, multicast off,
+127.0.0.1 the only peer, and a 4 MB socket receive buffer) in a domain of its own.
 
 - ``codec``: a 1280x720 rgb8 ``sensor_msgs/Image`` to CDR and back, with the binding's machine
   for ``sequence<uint8>`` (a Python int per byte) and with ours (``bytes`` as one block); median of 5.
@@ -30,20 +30,18 @@ import threading
 import time
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", str(os.cpu_count()))
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from test_ros2 import LOOPBACK  # noqa: E402
-
-# the loopback configuration, with a socket receive buffer that holds a whole 1280x720 frame: without it
-# the kernel drops a best-effort frame's datagrams and no frame of that size arrives
-os.environ["CYCLONEDDS_URI"] = LOOPBACK.replace("</General>", "</General><Internal><SocketReceiveBufferSize "
-                                                "min=\"4MB\"/></Internal>")
-os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 
 import numpy as np  # noqa: E402
 
 from wasr.data import dds, ros_messages as ros  # noqa: E402
+
+# the loopback configuration, with a socket receive buffer that holds a whole 1280x720 frame: without it
+# the kernel drops a best-effort frame's datagrams and no frame of that size arrives
+os.environ["CYCLONEDDS_URI"] = dds.LOOPBACK.replace("</General>", "</General><Internal><SocketReceiveBufferSize "
+                                                "min=\"4MB\"/></Internal>")
+os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 
 HD = (1280, 720)
 
@@ -148,51 +146,60 @@ def transport(frames: int = 30) -> dict:
 def live(model: str, fps: float, seconds: float, backend: str) -> dict:
     """``wasr ros2`` in its own process; images (640x480), IMU and CameraInfo from here; labels read here."""
     from wasr.data.synthetic import generate_sequence
+    from wasr.geometry.calibration import Calibration
+    from wasr.inference.detector import Detector
 
+    frames = list(generate_sequence(seed=3, frames=10, size=(640, 480)))
+    detector, times = Detector(model, None, backend=backend), []
+    for frame in frames[:6]:  # one inference, alone, for the comparison
+        start = time.perf_counter()
+        detector.detect(frame.image, roll=1.0, pitch=2.0, calibration=Calibration(frame.K, None, (640, 480)))
+        times.append(time.perf_counter() - start)
+    inference, detector = statistics.median(times[1:]), None
     participant = dds.Participant()
     images = participant.writer("/camera/image_raw", ros.IMAGE, qos=dds.SENSOR_DATA)
     imu = participant.writer("/imu/data", ros.IMU, qos=dds.SENSOR_DATA)
     info = participant.writer("/camera/camera_info", ros.CAMERA_INFO, qos=dds.SENSOR_DATA)
-    published, arrived, diagnostics = {}, {}, []
+    published, arrived = {}, {}
     participant.reader("/wasr/labels", ros.IMAGE, lambda m: arrived.setdefault(ros.stamp_ns(m.header), time.time_ns()),
                        print, qos=dds.LATEST)
-    participant.reader("/diagnostics", ros.DIAGNOSTICS, diagnostics.append, print, qos=dds.LATEST)
     node = subprocess.Popen([sys.executable, "-m", "wasr", "ros2", "--random-weights", "--model", model, "--backend",
                              backend, "--imu-topic", "/imu/data", "--camera-info-topic", "/camera/camera_info"],
-                            env={**os.environ, "PYTHONPATH": str(ROOT / "src")}, stdout=subprocess.PIPE, text=True)
-    print(node.stdout.readline().strip(), file=sys.stderr)
-    while not (images.matched and imu.matched and info.matched):
-        time.sleep(0.05)
-    frames = generate_sequence(seed=3, frames=10, size=(640, 480))
+                            env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": str(os.cpu_count())}, stdout=subprocess.PIPE, text=True)
     stop = threading.Event()
+    try:
+        print(node.stdout.readline().strip(), file=sys.stderr)
+        while not (images.matched and imu.matched and info.matched):
+            time.sleep(0.05)
 
-    def inertial() -> None:
-        while not stop.wait(0.01):
-            now = time.time_ns()
-            imu(ros.imu_message(ros.header(now, "imu_link"), ros.quaternion_from_rpy(1.0, 2.0)))
-            if now // 10_000_000 % 100 == 0:
-                info(ros.camera_info_message(ros.header(now, "cam"), frames[0].K, (640, 480)))
+        def inertial() -> None:
+            while not stop.wait(0.01):
+                now = time.time_ns()
+                imu(ros.imu_message(ros.header(now, "imu_link"), ros.quaternion_from_rpy(1.0, 2.0)))
+                if now // 10_000_000 % 100 == 0:
+                    info(ros.camera_info_message(ros.header(now, "cam"), frames[0].K, (640, 480)))
 
-    threading.Thread(target=inertial, daemon=True).start()
-    info(ros.camera_info_message(ros.header(time.time_ns(), "cam"), frames[0].K, (640, 480)))
-    time.sleep(1.0)
-    warm = time.monotonic() + 5.0  # the first frames: the backend's warm-up, not counted
-    end = warm + seconds
-    index = 0
-    while time.monotonic() < end:
-        stamp = time.time_ns()
-        images(ros.image_message(frames[index % len(frames)].image, ros.header(stamp, "cam"), "rgb8"))
-        if time.monotonic() >= warm:
-            published[stamp] = True
-        index += 1
-        time.sleep(max(0.0, 1 / fps - (time.time_ns() - stamp) / 1e9))
-    time.sleep(3.0)
-    stop.set()
-    node.send_signal(2)
-    node.wait(30)
-    participant.close()
+        threading.Thread(target=inertial, daemon=True).start()
+        info(ros.camera_info_message(ros.header(time.time_ns(), "cam"), frames[0].K, (640, 480)))
+        time.sleep(1.0)
+        warm = time.monotonic() + 5.0  # the first frames: the backend's warm-up, not counted
+        end = warm + seconds
+        index = 0
+        while time.monotonic() < end:
+            stamp = time.time_ns()
+            images(ros.image_message(frames[index % len(frames)].image, ros.header(stamp, "cam"), "rgb8"))
+            if time.monotonic() >= warm:
+                published[stamp] = True
+            index += 1
+            time.sleep(max(0.0, 1 / fps - (time.time_ns() - stamp) / 1e9))
+        time.sleep(3.0)
+    finally:
+        stop.set()
+        node.send_signal(2)
+        print(node.communicate(timeout=30)[0].strip(), file=sys.stderr)
+        participant.close()
     counted = {s: arrived[s] - s for s in published if s in arrived}
-    return {"model": model, "backend": backend, "camera_fps": fps, "seconds": seconds, "input": "640x480 rgb8",
+    return {"model": model, "backend": backend, "inference_alone_ms": round(1e3 * inference, 1), "camera_fps": fps, "seconds": seconds, "input": "640x480 rgb8",
             "frames_published": len(published), "frames_out": len(counted),
             "fps_out": round(len(counted) / seconds, 2), "drop_rate": round(1 - len(counted) / len(published), 3),
             "latency": percentiles(np.array(list(counted.values())) / 1e9)}

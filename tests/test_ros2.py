@@ -29,10 +29,7 @@ from wasr.inference.loop import StopOnSignal  # noqa: E402
 from wasr.inference.ros2 import Node, NodeSpec  # noqa: E402
 from wasr.inference.sources.bag import BagOptions  # noqa: E402
 
-LOOPBACK = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface address=\"127.0.0.1\"/>"
-            "</Interfaces><AllowMulticast>false</AllowMulticast><MaxMessageSize>65500B</MaxMessageSize></General>"
-            "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>"
-            "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>")
+LOOPBACK = dds.LOOPBACK
 DOMAIN = 10 + (os.getpid() % 40) * 5  # this run's own; each test adds an offset below 5
 SIZE, T0 = (64, 48), 1_700_000_000_000_000_000
 SRC = Path(__file__).resolve().parents[1] / "src"

@@ -158,6 +158,12 @@ def _qos(reliable: bool, depth: int):
     return Qos(reliability, Policy.History.KeepLast(depth), Policy.Durability.Volatile)
 
 
+#: A Cyclone DDS configuration (``CYCLONEDDS_URI``) for one machine: the loopback interface, multicast off,
+#: 127.0.0.1 the only peer.  No traffic leaves the computer: for tests, benchmarks, a node and its clients on one host.
+LOOPBACK = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface address=\"127.0.0.1\"/>"
+            "</Interfaces><AllowMulticast>false</AllowMulticast><MaxMessageSize>65500B</MaxMessageSize></General>"
+            "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>"
+            "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>")
 _CREATING = threading.Lock()  # the binding's topic creation (its type registration) is not safe in two threads at once
 SENSOR_DATA, LATEST = (False, 5), (True, 1)  # (reliable, depth): rclcpp's SensorDataQoS; reliable keep last 1
 
