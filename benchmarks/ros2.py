@@ -165,7 +165,8 @@ def live(model: str, fps: float, seconds: float, backend: str) -> dict:
                        print, qos=dds.LATEST)
     node = subprocess.Popen([sys.executable, "-m", "wasr", "ros2", "--random-weights", "--model", model, "--backend",
                              backend, "--imu-topic", "/imu/data", "--camera-info-topic", "/camera/camera_info"],
-                            env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": str(os.cpu_count())}, stdout=subprocess.PIPE, text=True)
+                            env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": str(os.cpu_count())},
+                            stdout=subprocess.PIPE, text=True)
     stop = threading.Event()
     try:
         print(node.stdout.readline().strip(), file=sys.stderr)
@@ -199,7 +200,8 @@ def live(model: str, fps: float, seconds: float, backend: str) -> dict:
         print(node.communicate(timeout=30)[0].strip(), file=sys.stderr)
         participant.close()
     counted = {s: arrived[s] - s for s in published if s in arrived}
-    return {"model": model, "backend": backend, "inference_alone_ms": round(1e3 * inference, 1), "camera_fps": fps, "seconds": seconds, "input": "640x480 rgb8",
+    return {"model": model, "backend": backend, "inference_alone_ms": round(1e3 * inference, 1), "camera_fps": fps,
+            "seconds": seconds, "input": "640x480 rgb8",
             "frames_published": len(published), "frames_out": len(counted),
             "fps_out": round(len(counted) / seconds, 2), "drop_rate": round(1 - len(counted) / len(published), 3),
             "latency": percentiles(np.array(list(counted.values())) / 1e9)}

@@ -42,7 +42,7 @@ def test_every_readme_command_parses(words):
 
 def test_the_commands_table_lists_every_command():
     text = (ROOT / "README.md").read_text()
-    table = set(re.findall(r"^\| `wasr ([a-z-]+)", text, re.M))
+    table = set(re.findall(r"^\| `wasr ([a-z0-9-]+)", text, re.M))
     assert table == set(get_command(app).commands)
 
 

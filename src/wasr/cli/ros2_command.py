@@ -9,7 +9,8 @@ import typer
 
 from .app import app
 from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, HOR, MAX_GAP, MODEL, PITCH_OFFSET, QUANTIZED,
-                      RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device, open_detector)
+                      RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
+                      open_detector)
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
 
@@ -63,7 +64,8 @@ def ros2(
                                  frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
-    view = f"; Foxglove live view on ws://{foxglove if ':' in foxglove else '127.0.0.1:' + foxglove}" if foxglove else ""
+    where = foxglove if foxglove is None or ":" in foxglove else f"127.0.0.1:{foxglove}"
+    view = f"; Foxglove live view on ws://{where}" if foxglove else ""
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){view}; Ctrl-C stops")
     run = node.run()

@@ -154,7 +154,8 @@ def _qos(reliable: bool, depth: int):
     from cyclonedds.qos import Qos
     from cyclonedds.util import duration
 
-    reliability = Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable else Policy.Reliability.BestEffort
+    reliability = (Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable else
+                   Policy.Reliability.BestEffort)
     return Qos(reliability, Policy.History.KeepLast(depth), Policy.Durability.Volatile)
 
 

@@ -35,8 +35,9 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS
 class NodeSpec:
     """A node: its input ``topics`` (:class:`~.sources.bag.BagOptions`; the image topic a ``.../compressed``
     one for CompressedImage), the output ``namespace``, the outputs' ``frame_id`` (None: the input's),
-    ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`), ``max_frames`` (None: until stopped), ``silent_s`` (no image for this
-    long is reported), ``imu_wait_s`` (how long a frame waits for the IMU sample after its stamp)."""
+    ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`),
+    ``max_frames`` (None: until stopped), ``silent_s`` (no image for this long is reported), ``imu_wait_s``
+    (how long a frame waits for the IMU sample after its stamp)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
