@@ -160,3 +160,14 @@ def test_an_error_that_is_no_frame_s_aborts_every_sink(detector):
     with pytest.raises(RuntimeError, match="disk gone"):
         loop.run(detector, Failing([np.zeros((60, 80, 3), np.uint8)] * 4), [sink])
     assert sink.aborted and not sink.committed
+
+
+def test_a_long_run_names_its_first_failures_and_counts_them_all(detector):
+    from wasr.inference.runs import KEPT_FAILURES, PredictRun
+
+    run = PredictRun()
+    for k in range(KEPT_FAILURES + 7):
+        run.fail(f"frame {k}: unreadable")
+    assert run.failures == KEPT_FAILURES + 7 and len(run.failed) == KEPT_FAILURES
+    lines, problems, code = run.summary("out", "torch", 1.0, "never")
+    assert problems[-1] == f"failed: 7 more frames (only the first {KEPT_FAILURES} are named)" and code == 1

@@ -72,5 +72,7 @@ def ros2(
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "
                f"{sum(counts.malformed.values())} malformed messages" + (f"; recorded {record}" if record else ""))
-    for problem in run.failed[-5:]:
+    for problem in run.failed[:5]:
         typer.secho(f"failed: {problem}", fg=typer.colors.YELLOW, err=True)
+    if run.failures > 5:
+        typer.secho(f"failed: {run.failures - 5} more frames", fg=typer.colors.YELLOW, err=True)

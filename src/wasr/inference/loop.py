@@ -125,7 +125,7 @@ def run(detector, source: FrameSource, sinks: list[Sink], stop: StopOnSignal | N
                 try:
                     detection = detector.detect(frame.image, sequence=frame.sequence, **frame.inputs)
                 except (InputError, FileNotFoundError) as e:
-                    result.failed.append(f"{frame.where}: {e}" if frame.where else str(e))
+                    result.fail(f"{frame.where}: {e}" if frame.where else str(e))
                     detector.reset()
                 else:
                     if todo is None or todo[count - 1]:

@@ -12,6 +12,9 @@ from .. import __version__
 from ..data.frames import is_url, source_kind
 
 
+KEPT_FAILURES = 1000  # failed frames a run names; the rest are counted
+
+
 @dataclass
 class PredictRun:
     """What a run did, and when (``time.perf_counter()`` values): ``first_out`` when the first frame's
@@ -19,11 +22,18 @@ class PredictRun:
 
     written: int = 0
     skipped: int = 0
-    failed: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)  # the first KEPT_FAILURES frames that failed, by name
+    failures: int = 0  # every frame that failed (a live run of days may fail more than it keeps)
     interrupted: bool = False  # stopped by a signal before the source ended
     first_out: float | None = None
     started: float = 0.0
     finished: float = 0.0
+
+    def fail(self, problem: str) -> None:
+        """A frame that could not be read or detected: counted, and named while fewer than KEPT_FAILURES are."""
+        self.failures += 1
+        if len(self.failed) < KEPT_FAILURES:
+            self.failed.append(problem)
 
     def wrote(self) -> None:
         self.written += 1
@@ -46,6 +56,9 @@ class PredictRun:
                    if self.first_out else "")
         lines.append(f"{startup}{rate}, wall {age:.2f} s")
         problems = [f"failed: {problem}" for problem in self.failed]
+        if self.failures > len(self.failed):
+            problems.append(f"failed: {self.failures - len(self.failed)} more frames (only the first "
+                            f"{len(self.failed)} are named)")
         if self.interrupted and resume != "never":
             rerun = "a rerun redoes it whole" if resume == "whole" else "a rerun continues with the frames not done"
             problems.append(f"interrupted: the outputs hold the {self.written} frames this run did; {rerun}")
