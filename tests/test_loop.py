@@ -171,3 +171,60 @@ def test_a_long_run_names_its_first_failures_and_counts_them_all(detector):
     assert run.failures == KEPT_FAILURES + 7 and len(run.failed) == KEPT_FAILURES
     lines, problems, code = run.summary("out", "torch", 1.0, "never")
     assert problems[-1] == f"failed: 7 more frames (only the first {KEPT_FAILURES} are named)" and code == 1
+
+
+# ---- the water edge simplified (--edge-tolerance)
+
+
+def test_the_water_edge_is_simplified_per_run_of_columns_and_its_ranges_follow():
+    from wasr.postprocess import edge_vertices, postprocess
+
+    cols = np.array([0, 1, 2, 3, 4, 8, 9, 10, 11])  # a gap between columns 4 and 8
+    straight = [[float(c), 10.0] for c in cols]
+    assert edge_vertices(straight, cols, 1.0) == [0, 4, 5, 8]  # each run's ends: no segment crosses the gap
+    assert edge_vertices(straight, cols, 0.0) == list(range(9))
+    labels = np.full((60, 100), 2, np.uint8)
+    labels[30:] = 1
+    labels[20:40, 40:45] = 0  # an obstacle on the edge
+    scene = postprocess(labels)
+    full, simple = scene.to_dict(), scene.to_dict(1.0)
+    assert len(full["water_edge"]) == 100 and simple["water_edge"] == [
+        [0.0, 30.0], [39.0, 30.0], [40.0, 40.0], [44.0, 40.0], [45.0, 30.0], [99.0, 30.0]]
+    assert all(vertex in full["water_edge"] for vertex in simple["water_edge"])  # vertices kept, never moved
+
+
+def test_predict_simplifies_the_water_edge_of_every_record_and_names_the_tolerance(detector, frames, tmp_path):
+    full = predict(detector, PredictSpec(frames, tmp_path / "full"))
+    simple = predict(detector, PredictSpec(frames, tmp_path / "simple", edge_tolerance=2.0))
+    assert full.written == simple.written == 3
+
+    def records(out):
+        return [json.loads(line) for line in (out / "detections.jsonl").read_text().splitlines()]
+
+    for a, b in zip(records(tmp_path / "full"), records(tmp_path / "simple")):
+        assert len(b["water_edge"]) < len(a["water_edge"]) and all(v in a["water_edge"] for v in b["water_edge"])
+        assert a["obstacles"] == b["obstacles"]
+    assert json.loads((tmp_path / "simple" / MANIFEST).read_text())["settings"]["edge_tolerance"] == 2.0
+    with pytest.raises(InputError, match="--edge-tolerance -1: give the water edge's tolerance in pixels"):
+        PredictSpec(frames, tmp_path / "x", edge_tolerance=-1)
+
+
+def test_a_bag_s_water_edge_messages_carry_the_records_simplified_edge_and_its_ranges(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from golden_cases import BAG_TOPICS, INPUTS
+    from wasr.inference.spec import PredictSpec as Spec
+
+    spec = Spec.from_options(INPUTS / "bag" / "synthetic.mcap", tmp_path / "out", image_topic=BAG_TOPICS[1],
+                             imu_topic=BAG_TOPICS[3], camera_info_topic=BAG_TOPICS[5], camera_height=2.0,
+                             edge_tolerance=1.5)
+    imu_model = Detector("wasr_resnet18_imu", backend="torch", size=(64, 48))
+    assert predict(imu_model, spec).written == 3
+    records = [json.loads(line) for line in (tmp_path / "out" / "detections.jsonl").read_text().splitlines()]
+    with (tmp_path / "out" / "synthetic.wasr.mcap").open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        polygons = [m.polygon.points for _, _, _, m in reader.iter_decoded_messages(topics=["/wasr/water_edge"])]
+    for record, points in zip(records, polygons, strict=True):
+        assert [[p.x, p.y] for p in points] == record["water_edge"] and len(points) < record["size"][0] / 2
+        assert [round(p.z, 3) for p in points] == [d or 0.0 for d in record["edge_distance_m"]]

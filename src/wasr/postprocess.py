@@ -80,20 +80,26 @@ class Scene:
     scale: tuple[float, float] = (1.0, 1.0)
     edge_distance_m: list[float | None] | None = None  # per vertex of edge_polyline, once located
 
-    def edge_polyline(self) -> list[list[float]]:
-        """The water edge as [x, y] vertices in output pixels, one per column that has water."""
+    def edge_polyline(self, tolerance: float = 0.0) -> list[list[float]]:
+        """The water edge as [x, y] vertices in output pixels: one per column that has water, or with
+        ``tolerance`` (pixels) only those :func:`edge_vertices` keeps."""
         cols = np.nonzero(self.water_edge >= 0)[0]
         sx, sy = self.scale
-        return [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
+        points = [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
+        return [points[i] for i in edge_vertices(points, cols, tolerance)]
 
-    def to_dict(self) -> dict:
-        """JSON-serialisable summary (masks left out)."""
+    def to_dict(self, edge_tolerance: float = 0.0) -> dict:
+        """JSON-serialisable summary (masks left out); the water edge simplified to ``edge_tolerance`` pixels
+        (0: a vertex per column), its ranges those of the vertices kept."""
         located = self.edge_distance_m is not None
         record = {"size": [int(self.water.shape[1] * self.scale[0]), int(self.water.shape[0] * self.scale[1])],
-                  "water_fraction": round(float(self.water.mean()), 5), "water_edge": self.edge_polyline(),
+                  "water_fraction": round(float(self.water.mean()), 5),
+                  "water_edge": self.edge_polyline(edge_tolerance),
                   "obstacles": [o.to_dict(located) for o in self.obstacles]}
         if located:
-            record["edge_distance_m"] = [_rounded(d) for d in self.edge_distance_m]
+            cols = np.nonzero(self.water_edge >= 0)[0]
+            kept = edge_vertices(self.edge_polyline(), cols, edge_tolerance)
+            record["edge_distance_m"] = [_rounded(self.edge_distance_m[i]) for i in kept]
         return record
 
     def locate(self, plane: WaterPlane) -> "Scene":
@@ -115,6 +121,22 @@ class Scene:
         edge = np.stack([cols, self.water_edge[cols] - 0.5], 1).astype(np.float64)
         self.edge_distance_m = _known(np.hypot(*plane.ground(output_pixels(edge, self.scale)).T))
         return self
+
+
+def edge_vertices(points: list[list[float]], cols: np.ndarray, tolerance: float) -> list[int]:
+    """The indices of the water edge's vertices kept at ``tolerance`` pixels: Douglas-Peucker
+    (``cv2.approxPolyDP``) on each run of adjacent columns (a column without water ends a run, so no
+    simplified segment crosses a gap); every index when ``tolerance`` is 0."""
+    import cv2
+
+    if tolerance <= 0 or len(points) < 3:
+        return list(range(len(points)))
+    kept = []
+    for run in np.split(np.arange(len(cols)), np.flatnonzero(np.diff(cols) > 1) + 1):
+        curve = np.asarray([points[i] for i in run], np.float32).reshape(-1, 1, 2)
+        simple = cv2.approxPolyDP(curve, tolerance, closed=False).reshape(-1, 2)
+        kept += [int(run[0]) + int(i) for i in np.searchsorted(curve[:, 0, 0], simple[:, 0])]
+    return kept
 
 
 def _largest(water: np.ndarray) -> np.ndarray:

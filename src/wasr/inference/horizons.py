@@ -76,7 +76,8 @@ class HorizonSource:
         if self.imu_dir is not None:
             path = self.imu_dir / f"{frame.name}.png"
             mask = read_mask(path)
-            require_size(mask, frame.image.shape, "horizon mask", where=path, hint="; a mask must have its frame's size")
+            require_size(mask, frame.image.shape, "horizon mask", where=path,
+                         hint="; a mask must have its frame's size")
             return {"imu_mask": mask}
         roll, pitch = self.angles(frame)
         return {"roll": roll, "pitch": pitch, "calibration": self.calibration, "camera_height": self.camera_height}

@@ -38,8 +38,10 @@ def predict(detector, spec: PredictSpec, progress=None, source=None) -> PredictR
     ``progress(done, total)`` after each frame."""
     source = source or prepare(spec, detector.config)
     settings = run_settings(detector, source.origin, **source.settings,
-                            **({"sinks": list(spec.sinks)} if spec.sinks else {}))
-    target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name, source.fps)
+                            **({"sinks": list(spec.sinks)} if spec.sinks else {}),
+                            **({"edge_tolerance": spec.edge_tolerance} if spec.edge_tolerance else {}))
+    target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name, source.fps,
+                    spec.edge_tolerance)
     try:
         with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
                 spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:

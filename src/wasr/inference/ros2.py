@@ -26,6 +26,7 @@ from ..errors import InputError
 from . import loop
 from .runs import PredictRun
 from .sources.bag import BagOptions
+from .spec import check_edge_tolerance
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS 2 name's tokens
@@ -37,7 +38,8 @@ class NodeSpec:
     one for CompressedImage), the output ``namespace``, the outputs' ``frame_id`` (None: the input's),
     ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`),
     ``max_frames`` (None: until stopped), ``silent_s`` (no image for this long is reported), ``imu_wait_s``
-    (how long a frame waits for the IMU sample after its stamp)."""
+    (how long a frame waits for the IMU sample after its stamp), ``edge_tolerance`` (the water edge simplified
+    to this many pixels in every output; 0: a vertex per column)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
@@ -47,6 +49,7 @@ class NodeSpec:
     max_frames: int | None = None
     silent_s: float = 2.0
     imu_wait_s: float = 0.2
+    edge_tolerance: float = 0.0
 
     def __post_init__(self):
         names = [("namespace", self.namespace)] + [(n, getattr(self.topics, n)) for n in (
@@ -61,6 +64,7 @@ class NodeSpec:
                 raise InputError(f"--record {self.record}: the recording is an MCAP bag; name it FILE.mcap")
         if self.max_frames is not None and self.max_frames < 1:
             raise InputError(f"--max-frames {self.max_frames}: give 1 or more")
+        check_edge_tolerance(self.edge_tolerance)
         if self.foxglove is not None:
             from .sinks.foxglove import address
 
@@ -130,10 +134,11 @@ class Node:
                                      bag.write if bag else None, spec.imu_wait_s)
                 self.counts = source.counts
                 sinks = [Publish(self.participant, spec.namespace, spec.frame_id, source.counts,
-                                 lambda frame: source.arrived)] + ([Record(bag, spec.namespace, spec.frame_id)]
-                                                                   if bag else [])
+                                 lambda frame: source.arrived, spec.edge_tolerance)]
+                if bag:
+                    sinks.append(Record(bag, spec.namespace, spec.frame_id, spec.edge_tolerance))
                 if spec.foxglove is not None:
-                    self.foxglove = Foxglove(*address(spec.foxglove))
+                    self.foxglove = Foxglove(*address(spec.foxglove), spec.edge_tolerance)
                     sinks.append(self.foxglove)
                 done = threading.Event()
                 reporter = threading.Thread(target=self._report, args=(done,), daemon=True, name="wasr-diagnostics")

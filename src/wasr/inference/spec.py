@@ -7,6 +7,7 @@ refuses too: the rules live here and in the sources that open it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +18,12 @@ from .horizons import HorizonSource
 
 PALETTES = ("lars", "mods", "modd2", "labels")
 LAYOUTS = ("tree", "mods")
+
+
+def check_edge_tolerance(tolerance: float) -> None:
+    """Refuse a water-edge tolerance that is no distance in pixels."""
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise InputError(f"--edge-tolerance {tolerance:g}: give the water edge's tolerance in pixels, 0 or more")
 
 
 @dataclass(frozen=True)
@@ -30,7 +37,8 @@ class PredictSpec:
     folder); ``bag``: a bag's topics (:class:`~wasr.inference.sources.bag.BagOptions`);
     ``selection``: stride and max frames; ``sinks``: outputs besides the source's own (by name,
     :mod:`wasr.inference.sinks`); ``overwrite``: replace an earlier run's outputs made with other
-    settings; ``max_pixels``: refuse larger frames (None: :data:`wasr.imageio.MAX_PIXELS`).
+    settings; ``max_pixels``: refuse larger frames (None: :data:`wasr.imageio.MAX_PIXELS`);
+    ``edge_tolerance``: the water edge in every output simplified to this many pixels (0: a vertex per column).
     """
 
     source: str
@@ -46,6 +54,7 @@ class PredictSpec:
     sinks: tuple[str, ...] = ()
     overwrite: bool = False
     max_pixels: int | None = None
+    edge_tolerance: float = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "source", str(self.source))
@@ -56,6 +65,7 @@ class PredictSpec:
             raise InputError(f"palette {self.palette!r}: choose one of {', '.join(PALETTES)}")
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
+        check_edge_tolerance(self.edge_tolerance)
         if self.bag is not None and not is_bag(self.source):
             raise InputError(f"bag options are for ROS 2 bags (.mcap, .db3); {self.source} is not one")
 

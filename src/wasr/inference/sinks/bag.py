@@ -22,13 +22,15 @@ TOPICS = {"labels": "/wasr/labels", "overlay": "/wasr/overlay", "obstacles": "/w
           "water_edge": "/wasr/water_edge"}
 
 
-def result_messages(frame, detection, frame_id: str | None = None) -> Iterator[tuple[str, str, dict]]:
+def result_messages(frame, detection, frame_id: str | None = None,
+                    edge_tolerance: float = 0.0) -> Iterator[tuple[str, str, dict]]:
     """(name, message type, message) of labels, obstacles, water_edge and overlay, each made when asked for (the
     labels first: a live sink sends them before the overlay is drawn), for a frame with a ``stamp`` and a
-    ``frame_id`` in its record, with its header (``frame_id``: another frame's name instead)."""
+    ``frame_id`` in its record, with its header (``frame_id``: another frame's name instead); the water edge
+    simplified to ``edge_tolerance`` pixels."""
     header = ros.header(frame.record["stamp"], frame_id or frame.record["frame_id"])
     yield "labels", ros.IMAGE, ros.image_message(detection.labels, header, "mono8")
-    scene = detection.scene.to_dict()
+    scene = detection.scene.to_dict(edge_tolerance)
     yield "obstacles", ros.DETECTIONS, ros.detections_message(scene, header)
     yield "water_edge", ros.POLYGON, ros.water_edge_message(scene, header)
     overlay = detection_overlay(frame.image, detection.labels, detection.scene)
@@ -38,7 +40,7 @@ def result_messages(frame, detection, frame_id: str | None = None) -> Iterator[t
 @register_sink("bag")
 class OutputBag(Sink):
     def __init__(self, target: Target):
-        self.path, self._writer = target.out / target.name, None
+        self.path, self.edge_tolerance, self._writer = target.out / target.name, target.edge_tolerance, None
 
     def done(self, frame) -> bool:
         return self.path.is_file()
@@ -47,7 +49,7 @@ class OutputBag(Sink):
         self._writer = BagWriter(self.path).__enter__()
 
     def write(self, frame, detection) -> None:
-        for name, msgtype, message in result_messages(frame, detection):
+        for name, msgtype, message in result_messages(frame, detection, edge_tolerance=self.edge_tolerance):
             self._writer.write(TOPICS[name], msgtype, message, frame.record["stamp"])
 
     def commit(self) -> None:

@@ -21,7 +21,8 @@ def register_sink(name: str):
 class Target:
     """Where and how a run's sinks write: ``out``, the source's ``resume`` rule (see the module notes),
     the model's card, the masks' ``palette``, the source's output ``name`` (a video's stem, a bag's
-    file name) and frame rate (``fps``: a video's over the stride; None for a live source)."""
+    file name) and frame rate (``fps``: a video's over the stride; None for a live source), and the water
+    edge's tolerance in pixels (:meth:`wasr.postprocess.Scene.to_dict`)."""
 
     out: Path
     resume: str
@@ -29,6 +30,7 @@ class Target:
     palette: str = "lars"
     name: str = ""
     fps: float | None = None
+    edge_tolerance: float = 0.0
 
     @property
     def staged(self) -> bool:

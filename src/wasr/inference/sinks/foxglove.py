@@ -35,7 +35,8 @@ def _jpeg(rgb) -> bytes:
 class Foxglove(Sink):
     """Serves each frame's image, overlay, obstacles and water edge on ``host:port`` (:attr:`port`: the one bound)."""
 
-    def __init__(self, host: str, port: int):
+    def __init__(self, host: str, port: int, edge_tolerance: float = 0.0):
+        self.edge_tolerance = edge_tolerance
         try:
             import foxglove
             from foxglove.channels import CompressedImageChannel, ImageAnnotationsChannel
@@ -64,7 +65,7 @@ class Foxglove(Sink):
 
         stamp = frame.record["stamp"]
         when = Timestamp(sec=stamp // 1_000_000_000, nsec=stamp % 1_000_000_000)
-        frame_id, scene = frame.record["frame_id"], detection.scene.to_dict()
+        frame_id, scene = frame.record["frame_id"], detection.scene.to_dict(self.edge_tolerance)
         pictures = {"image": frame.image, "overlay": detection_overlay(frame.image, detection.labels, detection.scene)}
         for name, rgb in pictures.items():
             self._images[name].log(CompressedImage(timestamp=when, frame_id=frame_id, data=_jpeg(rgb), format="jpeg"),

@@ -48,7 +48,7 @@ class Detections(Sink):
         self._log = self._writing().open("a" if self._stamped else "w")
 
     def write(self, frame, detection) -> None:
-        record = frame.record | detection.scene.to_dict()
+        record = frame.record | detection.scene.to_dict(self.target.edge_tolerance)
         if self._stamped:
             record["input_stamp"] = frame.stamp()
         self._log.write(json.dumps(record) + "\n")

@@ -29,10 +29,11 @@ class Publish(Sink):
     """Publishes each frame's results; ``counts`` (:class:`~wasr.inference.sources.topics.Counts`) get
     the frame and its latency from ``arrived(frame)`` (``time.monotonic()`` of its image's arrival)."""
 
-    def __init__(self, participant, namespace: str, frame_id: str | None, counts, arrived):
+    def __init__(self, participant, namespace: str, frame_id: str | None, counts, arrived, edge_tolerance: float = 0.0):
         from ...data import ros_messages as ros
 
         self.topics, self.frame_id, self.counts, self.arrived = topics(namespace), frame_id, counts, arrived
+        self.edge_tolerance = edge_tolerance
         kinds = {"labels": ros.IMAGE, "overlay": ros.COMPRESSED, "obstacles": ros.DETECTIONS, "water_edge": ros.POLYGON}
         self._publish = {name: participant.writer(topic, kinds[name]) for name, topic in self.topics.items()}
 
@@ -40,7 +41,7 @@ class Publish(Sink):
         return False
 
     def write(self, frame, detection) -> None:
-        for name, _, message in result_messages(frame, detection, self.frame_id):
+        for name, _, message in result_messages(frame, detection, self.frame_id, self.edge_tolerance):
             self._publish[name](message)
         self.counts.published += 1
         self.counts.latencies.append(time.monotonic() - self.arrived(frame))
@@ -53,14 +54,14 @@ class Record(Sink):
     """Writes each frame's results to ``bag`` (a :class:`~wasr.data.rosbag.BagWriter` open already) at its
     stamp; commit finishes the bag, abort drops it."""
 
-    def __init__(self, bag, namespace: str, frame_id: str | None):
-        self.bag, self.topics, self.frame_id = bag, topics(namespace), frame_id
+    def __init__(self, bag, namespace: str, frame_id: str | None, edge_tolerance: float = 0.0):
+        self.bag, self.topics, self.frame_id, self.edge_tolerance = bag, topics(namespace), frame_id, edge_tolerance
 
     def done(self, frame) -> bool:
         return False
 
     def write(self, frame, detection) -> None:
-        for name, msgtype, message in result_messages(frame, detection, self.frame_id):
+        for name, msgtype, message in result_messages(frame, detection, self.frame_id, self.edge_tolerance):
             self.bag.write(self.topics[name], msgtype, message, frame.record["stamp"])
 
     def commit(self) -> None:
