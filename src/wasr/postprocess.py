@@ -83,22 +83,25 @@ class Scene:
     def edge_polyline(self, tolerance: float = 0.0) -> list[list[float]]:
         """The water edge as [x, y] vertices in output pixels: one per column that has water, or with
         ``tolerance`` (pixels) only those :func:`edge_vertices` keeps."""
+        points, kept = self._edge(tolerance)
+        return [points[i] for i in kept]
+
+    def _edge(self, tolerance: float) -> tuple[list[list[float]], list[int]]:
+        """Every column's edge vertex, and the indices of those kept at ``tolerance``."""
         cols = np.nonzero(self.water_edge >= 0)[0]
         sx, sy = self.scale
         points = [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
-        return [points[i] for i in edge_vertices(points, cols, tolerance)]
+        return points, edge_vertices(points, cols, tolerance)
 
     def to_dict(self, edge_tolerance: float = 0.0) -> dict:
         """JSON-serialisable summary (masks left out); the water edge simplified to ``edge_tolerance`` pixels
         (0: a vertex per column), its ranges those of the vertices kept."""
         located = self.edge_distance_m is not None
+        points, kept = self._edge(edge_tolerance)
         record = {"size": [int(self.water.shape[1] * self.scale[0]), int(self.water.shape[0] * self.scale[1])],
-                  "water_fraction": round(float(self.water.mean()), 5),
-                  "water_edge": self.edge_polyline(edge_tolerance),
+                  "water_fraction": round(float(self.water.mean()), 5), "water_edge": [points[i] for i in kept],
                   "obstacles": [o.to_dict(located) for o in self.obstacles]}
         if located:
-            cols = np.nonzero(self.water_edge >= 0)[0]
-            kept = edge_vertices(self.edge_polyline(), cols, edge_tolerance)
             record["edge_distance_m"] = [_rounded(self.edge_distance_m[i]) for i in kept]
         return record
 
