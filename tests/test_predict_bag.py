@@ -60,6 +60,16 @@ def by_topic(path, topics=None) -> dict[str, list]:
     return found
 
 
+def offered_qos(path) -> dict[str, list]:
+    """{topic: the QoS profiles its channel records}, as rosbags (an independent reader of rosbag2's YAML) parses them."""
+    from rosbags.rosbag2.metadata import parse_qos
+
+    with open(path, "rb") as f:
+        channels = make_reader(f).get_summary().channels.values()
+    return {c.topic: [(q.reliability.name, q.history.name, q.depth) for q in parse_qos(c.metadata["offered_qos_profiles"])]
+            for c in channels}
+
+
 def predict(source, out, *extra):
     return cli("predict", source, "--out", out, "--model", "wasr_resnet18_imu", "--random-weights", "--size", "64x48",
                "--backend", "torch", "--image-topic", ROSBAG_TOPICS["image"], *extra)
@@ -72,6 +82,7 @@ def test_the_synthetic_bag_holds_images_imu_and_camera_info_of_the_sequence(synt
     messages = by_topic(path)
     assert {t: m[0][0].name for t, m in messages.items()} == {
         ROSBAG_TOPICS["image"]: ros.IMAGE, ROSBAG_TOPICS["imu"]: ros.IMU, ROSBAG_TOPICS["camera_info"]: ros.CAMERA_INFO}
+    assert offered_qos(path) == {t: [("BEST_EFFORT", "KEEP_LAST", 5)] for t in ROSBAG_TOPICS.values()}  # a sensor's
     assert all(len(m) == FRAMES for m in messages.values())
     frames = list(generate_sequence(4, FRAMES, (64, 48)))
     for (_, record, image), frame, true in zip(messages[ROSBAG_TOPICS["image"]], frames, truth["frames"]):
@@ -98,6 +109,7 @@ def test_predict_writes_a_bag_of_results_with_the_inputs_headers(synthetic, tmp_
                                                                                   "synthetic.wasr.mcap"]
     messages = by_topic(out / "synthetic.wasr.mcap")
     assert {t: m[0][0].name for t, m in messages.items()} == TYPES
+    assert offered_qos(out / "synthetic.wasr.mcap") == {t: [("RELIABLE", "KEEP_LAST", 1)] for t in TYPES}  # the node's
     stamps = [f["stamp"] for f in truth["frames"]]
     for topic, found in messages.items():
         assert [ros.stamp_ns(m.header) for _, _, m in found] == stamps, topic

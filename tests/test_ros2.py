@@ -144,6 +144,25 @@ def test_types_are_ros2s():
     assert isinstance(image.data, bytes) and np.array_equal(ros.image_array(image, "x"), scene(0))
 
 
+def test_qos_profiles_read_from_discovery_as_rosbag2_records_them():
+    """A publisher's Cyclone DDS QoS as the profile a recording keeps, in rosbag2's YAML (read by rosbags)."""
+    from cyclonedds.core import Policy
+    from cyclonedds.qos import Qos
+    from rosbags.rosbag2.metadata import parse_qos
+
+    from wasr.data.ros_qos import SENSOR_DATA, QoS, channel_metadata
+
+    latched = dds._profile(Qos(Policy.Reliability.Reliable(max_blocking_time=1), Policy.History.KeepAll,
+                               Policy.Durability.TransientLocal))
+    assert latched == QoS(True, 0, True)
+    assert dds._profile(dds._qos(SENSOR_DATA)) == SENSOR_DATA
+    parsed = parse_qos(channel_metadata([latched, SENSOR_DATA])["offered_qos_profiles"])
+    assert [(q.reliability.name, q.history.name, q.depth, q.durability.name) for q in parsed] == [
+        ("RELIABLE", "KEEP_ALL", 0, "TRANSIENT_LOCAL"), ("BEST_EFFORT", "KEEP_LAST", 5, "VOLATILE")]
+    assert parsed[0].deadline.sec == 9223372036 and parsed[0].deadline.nsec == 854775807  # infinite
+    assert channel_metadata([]) == {"offered_qos_profiles": ""}  # none discovered: rosbag2's empty list
+
+
 def test_loopback_only(loopback):
     """The configuration in force: loopback interface, no multicast, 127.0.0.1 the only peer, our domain."""
     uri = os.environ["CYCLONEDDS_URI"]
@@ -303,12 +322,19 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
         if process.poll() is None:
             process.kill()
         peer.participant.close()
-    assert code in (0, 130) and stopped < 2.0, (code, stopped)
-    assert ended < 4.0  # the interpreter's teardown (PyTorch's) adds 0.5 to 1 s; more on a loaded machine
+    assert code in (0, 130) and stopped < 2.0 and ended < 2.0, (code, stopped, ended)  # the process gone too
     assert summary.startswith("1 frames in, 1 out, 0 dropped")
     bag = Bag(record)
     assert bag.counts["/camera/image_raw"] == 1 and bag.counts["/wasr/labels"] == 1
     assert bag.topics["/wasr/obstacles"] == ros.DETECTIONS and bag.counts["/wasr/overlay/compressed"] == 1
+    from rosbags.rosbag2.metadata import parse_qos
+    from mcap.reader import make_reader
+
+    with record.open("rb") as f:  # the QoS each topic's publisher offered, as rosbag2 records it
+        offered = {c.topic: [(q.reliability.name, q.depth) for q in parse_qos(c.metadata["offered_qos_profiles"])]
+                   for c in make_reader(f).get_summary().channels.values()}
+    assert offered == {"/camera/image_raw": [("BEST_EFFORT", 5)]} | {
+        t: [("RELIABLE", 1)] for t in ("/wasr/labels", "/wasr/obstacles", "/wasr/water_edge", "/wasr/overlay/compressed")}
 
 
 def test_foxglove_live_view():

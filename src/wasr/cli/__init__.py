@@ -4,11 +4,27 @@ Every command parses its options, calls one library function (which checks them:
 refuses what the command refuses) and prints what it returns; every user error leaves through the
 group's one error path (:mod:`.app`)."""
 
+import logging
+import os
+import sys
+
 from . import (data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
                run_commands)
+from . import app as _app
 from .app import app
 from .options import parse_size  # noqa: F401
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    except SystemExit as done:
+        if not _app.EXIT_AT_ONCE:
+            raise
+        # Its outputs are final: leave without the interpreter's teardown (PyTorch's takes 0.5 to 2.5 s
+        # here), so that a node stopped by Ctrl-C or SIGTERM is gone within 2 s.
+        code = done.code if isinstance(done.code, int) else int(done.code is not None)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        logging.shutdown()
+        os._exit(code)

@@ -9,6 +9,8 @@ from ..errors import InputError
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
 USER_ERRORS = (InputError, OSError)
+#: Set by a command that leaves nothing open when it returns (``wasr ros2``): the process then ends at once.
+EXIT_AT_ONCE = False
 
 
 def fail(error: Exception) -> None:

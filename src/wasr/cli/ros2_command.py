@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from . import app as app_state
 from .app import app
 from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
                       QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
@@ -71,6 +72,7 @@ def ros2(
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){view}; Ctrl-C stops")
     run = node.run()
+    app_state.EXIT_AT_ONCE = True  # the node closed its outputs and left the domain
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "
                f"{sum(counts.malformed.values())} malformed messages" + (f"; recorded {record}" if record else ""))

@@ -8,8 +8,8 @@ message the builders of :mod:`.ros_messages` make (a dict) is written to a bag o
 uint8[] fields are ``bytes``, read and written as one block (:func:`_as_blocks`).
 
 The domain is ``ROS_DOMAIN_ID`` (0 unset), the network configuration ``CYCLONEDDS_URI``, read by
-Cyclone DDS itself, as for every ROS 2 node on Cyclone DDS.  QoS as ROS 2's presets: inputs
-:data:`SENSOR_DATA` (best effort, keep last 5), outputs :data:`LATEST` (reliable, keep last 1).
+Cyclone DDS itself, as for every ROS 2 node on Cyclone DDS.  QoS as ROS 2's presets (:mod:`.ros_qos`):
+inputs ``SENSOR_DATA`` (best effort, keep last 5), outputs ``LATEST`` (reliable, keep last 1).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from functools import cache
 
 from ..errors import InputError, MissingPackage
 from . import ros_messages as ros
+from .ros_qos import LATEST, SENSOR_DATA, QoS
 
 log = logging.getLogger(__name__)
 _EXTRA = "install the ros extra: pip install 'wasr[ros]'"
@@ -149,14 +150,22 @@ def to_message(msgtype: str, value):
 
 
 # -- participants ------------------------------------------------------------------------
-def _qos(reliable: bool, depth: int):
+def _qos(qos: QoS):
     from cyclonedds.core import Policy
     from cyclonedds.qos import Qos
     from cyclonedds.util import duration
 
-    reliability = (Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable else
+    reliability = (Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if qos.reliable else
                    Policy.Reliability.BestEffort)
-    return Qos(reliability, Policy.History.KeepLast(depth), Policy.Durability.Volatile)
+    return Qos(reliability, Policy.History.KeepLast(qos.depth), Policy.Durability.Volatile)
+
+
+def _profile(qos) -> QoS:
+    """A discovered endpoint's Cyclone DDS QoS as a :class:`~.ros_qos.QoS` (keep all: depth 0)."""
+    from cyclonedds.core import Policy
+
+    return QoS(isinstance(qos[Policy.Reliability], Policy.Reliability.Reliable),
+               getattr(qos[Policy.History], "depth", 0), qos[Policy.Durability] == Policy.Durability.TransientLocal)
 
 
 #: A Cyclone DDS configuration (``CYCLONEDDS_URI``) for one machine: the loopback interface, multicast off,
@@ -166,7 +175,6 @@ LOOPBACK = ("<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterfa
             "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>"
             "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>")
 _CREATING = threading.Lock()  # the binding's topic creation (its type registration) is not safe in two threads at once
-SENSOR_DATA, LATEST = (False, 5), (True, 1)  # (reliable, depth): rclcpp's SensorDataQoS; reliable keep last 1
 
 
 class Writer:
@@ -193,7 +201,7 @@ class Participant:
 
         self.domain_id = domain_id()
         self._participant = DomainParticipant(self.domain_id)
-        self._topics, self._entities = {}, []
+        self._topics, self._entities, self._readers = {}, [], {}
 
     def _topic(self, topic: str, msgtype: str):
         from cyclonedds.topic import Topic
@@ -207,7 +215,7 @@ class Participant:
         """A :class:`Writer` of ``topic``."""
         from cyclonedds.pub import DataWriter
 
-        writer = DataWriter(self._participant, self._topic(topic, msgtype), qos=_qos(*qos))
+        writer = DataWriter(self._participant, self._topic(topic, msgtype), qos=_qos(qos))
         self._entities.append(writer)
         return Writer(writer, msgtype)
 
@@ -232,16 +240,26 @@ class Participant:
                     if not isinstance(sample, InvalidSample):
                         on_message(sample)
 
-        reader = DataReader(self._participant, self._topic(topic, msgtype), qos=_qos(*qos),
+        reader = DataReader(self._participant, self._topic(topic, msgtype), qos=_qos(qos),
                             listener=Listener(on_data_available=available))
         self._entities.append(reader)
+        self._readers[topic] = reader
 
         def unsubscribe() -> None:
             if reader in self._entities:
                 self._entities.remove(reader)
+                self._readers.pop(topic, None)
                 reader.__del__()  # dds_delete: waits for a callback in progress
 
         return unsubscribe
+
+    def offered(self, topic: str) -> list[QoS]:
+        """The QoS profiles the publishers that this participant's reader of ``topic`` matched offer."""
+        reader = self._readers.get(topic)
+        if reader is None:
+            return []
+        return [_profile(reader.get_matched_publication_data(handle).qos)
+                for handle in reader.get_matched_publications()]
 
     def close(self) -> None:
         """Leave the domain: its readers stop calling back (idempotent)."""
@@ -250,3 +268,4 @@ class Participant:
             self._participant = None
             self._topics.clear()
             self._entities.clear()
+            self._readers.clear()

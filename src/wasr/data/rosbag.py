@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import __version__
 from ..errors import InputError, MissingPackage
 from ..geometry.calibration import Calibration
 from ..geometry.imu import ImuLog
 from . import ros_messages as ros
+from .ros_qos import LATEST, channel_metadata
 
 BAG_SUFFIXES = (".mcap", ".db3")
 _EXTRA = "install the ros extra: pip install 'wasr[ros]'"
@@ -210,30 +212,48 @@ def camera_calibration(bag: Bag, topic: str) -> Calibration:
 class BagWriter:
     """An MCAP file with the ``ros2`` profile and Jazzy's definitions, written under a temporary
     name and renamed into place when the ``with`` block ends without an error.  Messages are a
-    builder's dicts (:mod:`.ros_messages`) or read messages; several threads may write."""
+    builder's dicts (:mod:`.ros_messages`) or read messages; several threads may write.  Each
+    topic's channel records the QoS its publisher offered (:mod:`.ros_qos`), as rosbag2 does."""
 
     def __init__(self, path):
         self.path = Path(path)
         self._temporary = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
-        self._schemas = {}
+        self._schemas, self._channels = {}, {}  # msgtype: (schema id, encoder); topic: channel id
         self._lock = threading.Lock()
 
     def __enter__(self) -> BagWriter:
         try:
-            from mcap_ros2.writer import Writer
+            from mcap.writer import Writer
         except ImportError:
             raise MissingPackage(f"{self.path}: writing MCAP bags needs mcap-ros2-support; {_EXTRA}") from None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = self._temporary.open("wb")
         self._writer = Writer(self._file)
+        self._writer.start(profile="ros2", library=f"wasr {__version__}")
         return self
 
-    def write(self, topic: str, msgtype: str, message: dict, stamp: int) -> None:
-        """One message on ``topic``, logged (and published) at ``stamp`` ns."""
+    def write(self, topic: str, msgtype: str, message, stamp: int, offered=(LATEST,)) -> None:
+        """One message on ``topic``, logged (and published) at ``stamp`` ns; ``offered``: the QoS
+        profiles its publishers offer (or a function giving them), kept from the topic's first message."""
         with self._lock:
-            if msgtype not in self._schemas:
-                self._schemas[msgtype] = self._writer.register_msgdef(msgtype, ros.definition(msgtype))
-            self._writer.write_message(topic, self._schemas[msgtype], message, log_time=stamp, publish_time=stamp)
+            if topic not in self._channels:
+                schema, _ = self._schema(msgtype)
+                profiles = offered() if callable(offered) else offered
+                self._channels[topic] = self._writer.register_channel(topic, "cdr", schema,
+                                                                      channel_metadata(profiles))
+            _, encode = self._schema(msgtype)
+            self._writer.add_message(self._channels[topic], log_time=stamp, publish_time=stamp, data=encode(message))
+
+    def _schema(self, msgtype: str):
+        """(schema id, CDR encoder) of ``msgtype``, registered on first use."""
+        if msgtype not in self._schemas:
+            from mcap.well_known import SchemaEncoding
+            from mcap_ros2._dynamic import serialize_dynamic
+
+            text = ros.definition(msgtype)
+            schema = self._writer.register_schema(msgtype, SchemaEncoding.ROS2, text.encode())
+            self._schemas[msgtype] = schema, serialize_dynamic(msgtype, text)[msgtype]
+        return self._schemas[msgtype]
 
     def __exit__(self, kind, error, traceback) -> None:
         self.close(keep=kind is None)

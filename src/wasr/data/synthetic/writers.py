@@ -256,6 +256,7 @@ def write_rosbag(frames: Iterable[SyntheticFrame], path, fps: float = 10.0, prog
     offset + noise; the IMU's axes the camera's, yaw 0), all with the frame's stamp; with
     ``<stem>_truth.json`` (true angles, mounting offsets, obstacles, stamps) beside it."""
     from .. import ros_messages as ros
+    from ..ros_qos import SENSOR_DATA
     from ..rosbag import BagWriter
 
     path = Path(path)
@@ -265,11 +266,13 @@ def write_rosbag(frames: Iterable[SyntheticFrame], path, fps: float = 10.0, prog
             stamp = ROSBAG_START_NS + round(frame.time * 1e9)
             h, w = frame.image.shape[:2]
             bag.write(ROSBAG_TOPICS["image"], ros.IMAGE,
-                      ros.image_message(frame.image, ros.header(stamp, "camera_optical_frame"), "rgb8"), stamp)
+                      ros.image_message(frame.image, ros.header(stamp, "camera_optical_frame"), "rgb8"), stamp,
+                      (SENSOR_DATA,))
             bag.write(ROSBAG_TOPICS["camera_info"], ros.CAMERA_INFO,
-                      ros.camera_info_message(ros.header(stamp, "camera_optical_frame"), frame.K, (w, h)), stamp)
+                      ros.camera_info_message(ros.header(stamp, "camera_optical_frame"), frame.K, (w, h)), stamp,
+                      (SENSOR_DATA,))
             bag.write(ROSBAG_TOPICS["imu"], ros.IMU, ros.imu_message(
-                ros.header(stamp, "imu_link"), ros.quaternion_from_rpy(frame.imu_roll, frame.imu_pitch)), stamp)
+                ros.header(stamp, "imu_link"), ros.quaternion_from_rpy(frame.imu_roll, frame.imu_pitch)), stamp, (SENSOR_DATA,))
             truth.append(_truth(frame) | {"stamp": stamp})
             last = frame
             if progress:

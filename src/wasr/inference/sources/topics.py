@@ -54,10 +54,10 @@ class TopicSource(FrameSource):
     def __init__(self, participant, options: BagOptions, card, stop, max_frames: int | None = None,
                  record=None, imu_wait_s: float = 0.2):
         """Subscribe to ``options``' topics; ``stop.requested`` ends the frames; ``record(topic, msgtype,
-        message, stamp)`` gets every message read; a frame waits up to ``imu_wait_s`` for the IMU after its stamp."""
+        message, stamp, offered)`` gets every message read (``offered()``: its publishers' QoS profiles); a frame waits up to ``imu_wait_s`` for the IMU after its stamp."""
         check_topics(card, options)
         self.options, self.stop, self.max_frames, self.imu_wait_s = options, stop, max_frames, imu_wait_s
-        self.counts, self._record = Counts(), record
+        self.counts, self._record, self._participant = Counts(), record, participant
         self._newest, self.arrived, self._ready = None, None, threading.Condition()
         self._imu: deque = deque(maxlen=IMU_SAMPLES)  # (stamp s, roll, pitch) in stamp order
         self._cameras: deque = deque(maxlen=16)  # (stamp ns, Calibration)
@@ -85,7 +85,8 @@ class TopicSource(FrameSource):
                 self._malformed(topic, e)
                 return
             if self._record is not None:
-                self._record(topic, msgtype, message, ros.stamp_ns(message.header))
+                self._record(topic, msgtype, message, ros.stamp_ns(message.header),
+                             lambda: self._participant.offered(topic))
         return on_message
 
     def _image(self, message, where: str) -> None:
