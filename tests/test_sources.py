@@ -334,3 +334,65 @@ def test_a_video_rerun_with_the_same_settings_keeps_the_finished_outputs(tmp_pat
     after = {p.relative_to(out).as_posix(): (p.stat().st_mtime_ns, p.read_bytes())
              for p in out.rglob("*") if p.is_file() and not p.name.startswith(".wasr")}
     assert after == before  # untouched
+
+
+def test_predict_serves_a_stream_run_to_a_foxglove_client(tmp_path):
+    """`wasr predict URL --foxglove 127.0.0.1:PORT`: a client on 127.0.0.1 is served the run's channels while it
+    runs, each message logged at its frame's time (a stream's: the wall clock); the files on disk as without it."""
+    pytest.importorskip("foxglove")
+    aiohttp = pytest.importorskip("aiohttp")
+    import asyncio
+    import socket
+    import struct
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+
+    async def client():
+        for _ in range(200):
+            try:
+                async with aiohttp.ClientSession() as session, session.ws_connect(
+                        f"ws://127.0.0.1:{port}", protocols=["foxglove.sdk.v1"]) as ws:
+                    channels = {}
+                    while len(channels) < 4:
+                        message = json.loads((await ws.receive(timeout=30)).data)
+                        if message["op"] == "advertise":
+                            channels |= {c["topic"]: c for c in message["channels"]}
+                    await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": 3, "channelId": channels["/wasr/water_edge"]["id"]}]}))
+                    while True:
+                        message = await ws.receive(timeout=60)
+                        if message.type == aiohttp.WSMsgType.BINARY and message.data[0] == 1:
+                            return channels, struct.unpack_from("<IQ", message.data, 1)
+            except aiohttp.ClientConnectorError:
+                await asyncio.sleep(0.1)  # not serving yet
+        raise AssertionError("the live view never served")
+
+    out = tmp_path / "o"
+    with MjpegServer(fps=15.0, max_frames=4000, lifetime_s=400) as server:
+        before = time.time_ns()
+        process = subprocess.Popen([sys.executable, "-m", "wasr", "predict", server.url, "--out", str(out), *LIGHT,
+                                    "--foxglove", f"127.0.0.1:{port}"], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
+        try:
+            assert process.stdout.readline().strip().endswith(f"Foxglove live view on ws://127.0.0.1:{port}")
+            channels, (subscription, log_time) = asyncio.run(client())
+            process.send_signal(signal.SIGINT)
+            stdout, stderr = process.communicate(timeout=120)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    assert process.returncode == 0, stderr
+    assert set(channels) == {"/wasr/image", "/wasr/overlay", "/wasr/obstacles", "/wasr/water_edge"}
+    assert subscription == 3 and before < log_time < time.time_ns()
+    records = lines(out / "detections.jsonl")
+    assert records and sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["detections.jsonl"]
+    assert log_time in {round(r["time"] * 1e9) for r in records}  # the message was one of the run's frames
+
+
+def test_predict_refuses_a_foxglove_address_that_is_none(tmp_path):
+    write_image(tmp_path / "a.png", gradient())
+    result = run_predict(tmp_path / "a.png", "--out", tmp_path / "o", *LIGHT, "--foxglove", "localhost:port")
+    assert result.returncode == 2 and "error: --foxglove 'localhost:port': give [HOST:]PORT" in result.stderr
+    assert not (tmp_path / "o").exists()

@@ -67,6 +67,8 @@ TOPIC_IMU_ROTATION = typer.Option("0,0,0,1", help=_ROTATION, rich_help_panel=HOR
 
 EDGE_TOLERANCE = typer.Option(0.0, help="simplify the water edge in detections.jsonl, bags and topics to this many "
                               "pixels (Douglas-Peucker; 0: a vertex per column)", rich_help_panel=OUT)
+FOXGLOVE = typer.Option(None, help="[HOST:]PORT: also serve a Foxglove live view there (host 127.0.0.1 unless "
+                        "given)", rich_help_panel=OUT)
 WORKERS = typer.Option(2, min=1, help="processes scoring frames in parallel")  # of `wasr demo` and `wasr evaluate`
 
 
@@ -100,6 +102,16 @@ def open_detector(name: str, weights, backend, device, size, quantized):
         cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
         typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
     return detector
+
+
+def live_view(foxglove: str | None) -> str:
+    """What a run's first line says of its ``--foxglove`` view ("" without one)."""
+    if foxglove is None:
+        return ""
+    from ..inference.sinks.foxglove import address
+
+    host, port = address(foxglove)
+    return f"; Foxglove live view on ws://{host}:{port}" if port else f"; Foxglove live view on {host}, a free port"
 
 
 @contextmanager

@@ -9,10 +9,10 @@ import typer
 
 from ..evaluation.options import OffsetSource
 from .app import app
-from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FRAME_TIMES, HOR, IMU_LOG,
+from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, FRAME_TIMES, HOR, IMU_LOG,
                       IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
-                      Units, angle_options, open_detector, progress_bar)
+                      Units, angle_options, live_view, open_detector, progress_bar)
 
 
 @app.command()
@@ -60,6 +60,7 @@ def predict(
     masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)",
                                rich_help_panel=OUT),
     edge_tolerance: float = EDGE_TOLERANCE,
+    foxglove: Optional[str] = FOXGLOVE,
     image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic",
                                               rich_help_panel=BAG),
     imu_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Imu topic (horizons from its "
@@ -90,9 +91,11 @@ def predict(
                              roll_offset, pitch_offset, offsets), image_topic=image_topic, imu_topic=imu_topic,
         camera_info_topic=camera_info_topic, imu_rotation=imu_rotation, stride=stride, max_frames=max_frames,
         palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
-        max_pixels=max_pixels, edge_tolerance=edge_tolerance)
+        max_pixels=max_pixels, edge_tolerance=edge_tolerance, foxglove=foxglove)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
     detector = open_detector(name, weights, backend, device, size, quantized)
+    if foxglove:
+        typer.echo(f"wasr predict: {name} ({detector.backend}){live_view(foxglove)}")
     with progress_bar(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else "")) as progress:
         run = run_predict(detector, spec, progress, opened)
     lines, problems, code = run.summary(out, detector.backend, process_age(), opened.resume)

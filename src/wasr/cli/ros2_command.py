@@ -9,9 +9,9 @@ import typer
 
 from . import app as app_state
 from .app import app
-from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
+from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
                       QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
-                      open_detector)
+                      live_view, open_detector)
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
 
@@ -45,8 +45,7 @@ def ros2(
                                            rich_help_panel=OUTPUTS),
     record: Optional[Path] = typer.Option(None, help="also write inputs and outputs to this MCAP bag, finished on "
                                           "stop", rich_help_panel=OUTPUTS),
-    foxglove: Optional[str] = typer.Option(None, help="[HOST:]PORT: also serve a Foxglove live view there "
-                                           "(host 127.0.0.1 unless given)", rich_help_panel=OUTPUTS),
+    foxglove: Optional[str] = FOXGLOVE,
     edge_tolerance: float = EDGE_TOLERANCE,
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (default: run until "
                                              "Ctrl-C or SIGTERM)", rich_help_panel=RUN),
@@ -67,10 +66,8 @@ def ros2(
                                  edge_tolerance=edge_tolerance)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
-    where = foxglove if foxglove is None or ":" in foxglove else f"127.0.0.1:{foxglove}"
-    view = f"; Foxglove live view on ws://{where}" if foxglove else ""
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
-               f"(domain {node.participant.domain_id}){view}; Ctrl-C stops")
+               f"(domain {node.participant.domain_id}){live_view(foxglove)}; Ctrl-C stops")
     run = node.run()
     app_state.EXIT_AT_ONCE = True  # the node closed its outputs and left the domain
     counts = node.counts

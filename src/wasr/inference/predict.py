@@ -46,6 +46,10 @@ def predict(detector, spec: PredictSpec, progress=None, source=None) -> PredictR
         with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
                 spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:
             sinks = open_sinks([*source.outputs, *spec.sinks], target)
+            if spec.foxglove is not None:
+                from .sinks.foxglove import Foxglove, address
+
+                sinks.append(Foxglove(*address(spec.foxglove), spec.edge_tolerance))
             if source.resume == "whole" and folder.finished and all(sink.done(None) for sink in sinks):
                 return PredictRun(skipped=source.total or 0)
             run = loop.run(detector, source, sinks, stop, progress)

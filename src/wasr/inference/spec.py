@@ -38,7 +38,8 @@ class PredictSpec:
     ``selection``: stride and max frames; ``sinks``: outputs besides the source's own (by name,
     :mod:`wasr.inference.sinks`); ``overwrite``: replace an earlier run's outputs made with other
     settings; ``max_pixels``: refuse larger frames (None: :data:`wasr.imageio.MAX_PIXELS`);
-    ``edge_tolerance``: the water edge in every output simplified to this many pixels (0: a vertex per column).
+    ``edge_tolerance``: the water edge in every output simplified to this many pixels (0: a vertex per column);
+    ``foxglove``: ``[HOST:]PORT`` of a Foxglove live view of the run (:mod:`wasr.inference.sinks.foxglove`).
     """
 
     source: str
@@ -55,6 +56,7 @@ class PredictSpec:
     overwrite: bool = False
     max_pixels: int | None = None
     edge_tolerance: float = 0.0
+    foxglove: str | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "source", str(self.source))
@@ -66,6 +68,10 @@ class PredictSpec:
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
         check_edge_tolerance(self.edge_tolerance)
+        if self.foxglove is not None:
+            from .sinks.foxglove import address
+
+            address(self.foxglove)
         if self.bag is not None and not is_bag(self.source):
             raise InputError(f"bag options are for ROS 2 bags (.mcap, .db3); {self.source} is not one")
 

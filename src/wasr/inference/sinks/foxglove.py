@@ -7,9 +7,13 @@ frame's stamp:
 - ``/wasr/obstacles``: ``foxglove.ImageAnnotations``, a box (line loop) per obstacle with its range when known;
 - ``/wasr/water_edge``: ``foxglove.ImageAnnotations``, the water edge as a line strip.
 
-Bound to 127.0.0.1 unless another host is given; not in the ``wasr predict`` registry (the ROS 2 node opens it)."""
+A frame without a stamp (an image, a video's frame) is logged at its time in the source (or, with none,
+when it is shown), its annotations in the frame ``camera``.  Bound to 127.0.0.1 unless another host is given;
+not in the registry of outputs on disk: ``wasr ros2 --foxglove`` and ``wasr predict --foxglove`` open it."""
 
 from __future__ import annotations
+
+import time
 
 from ...errors import InputError, MissingPackage
 from ..loop import Sink
@@ -63,9 +67,9 @@ class Foxglove(Sink):
 
         from ...viz import detection_overlay
 
-        stamp = frame.record["stamp"]
+        stamp = frame.record.get("stamp", time.time_ns() if frame.time is None else round(frame.time * 1e9))
         when = Timestamp(sec=stamp // 1_000_000_000, nsec=stamp % 1_000_000_000)
-        frame_id, scene = frame.record["frame_id"], detection.scene.to_dict(self.edge_tolerance)
+        frame_id, scene = frame.record.get("frame_id", "camera"), detection.scene.to_dict(self.edge_tolerance)
         pictures = {"image": frame.image, "overlay": detection_overlay(frame.image, detection.labels, detection.scene)}
         for name, rgb in pictures.items():
             self._images[name].log(CompressedImage(timestamp=when, frame_id=frame_id, data=_jpeg(rgb), format="jpeg"),
