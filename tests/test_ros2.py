@@ -25,6 +25,7 @@ pytest.importorskip("mcap_ros2")
 
 from wasr.data import dds, ros_messages as ros  # noqa: E402
 from wasr.data.rosbag import Bag, BagWriter  # noqa: E402
+from wasr.errors import InputError  # noqa: E402
 from wasr.inference.loop import StopOnSignal  # noqa: E402
 from wasr.inference.ros2 import Node, NodeSpec  # noqa: E402
 from wasr.inference.sources.bag import BagOptions  # noqa: E402
@@ -289,6 +290,23 @@ def test_slow_inference_drops_frames_keeps_newest():
         labels = peer.wait("/wasr/labels", 2)
     assert [ros.stamp_ns(m.header) for m in labels] == [T0, T0 + 8]
     assert node.counts.received == 9 and node.counts.dropped == 7 and results["run"].written == 2
+
+
+def test_fresh_pacing_waits_for_the_next_image_only_when_the_newest_is_stale():
+    """A third of the camera's period old or more (and not yet a period): wait until the next is due (and a sixth
+    of a period's grace); younger, or with the period unknown (fewer than 3 images), or the camera late: take it."""
+    from wasr.inference.sources.topics import Period
+
+    period = Period()
+    for at in (10.0, 10.1, 10.2):
+        assert period.wait(at + 0.05) == 0.0  # not known before three arrivals
+        period.arrived(at)
+    assert period.wait(10.2 + 0.02) == 0.0  # fresh enough
+    assert period.wait(10.2 + 0.05) == pytest.approx(0.1 * 7 / 6 - 0.05)
+    assert period.wait(10.2 + 0.099) == pytest.approx(0.1 * 7 / 6 - 0.099)
+    assert period.wait(10.2 + 0.15) == 0.0  # the camera is late: do not wait on it
+    with pytest.raises(InputError, match="--pacing 'slow': choose fresh or newest"):
+        NodeSpec(pacing="slow")
 
 
 def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):

@@ -10,8 +10,7 @@ import sys
 
 from . import (data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
                run_commands)
-from . import app as _app
-from .app import app
+from .app import EXIT_AT_ONCE, app
 from .options import parse_size  # noqa: F401
 
 
@@ -19,7 +18,7 @@ def main() -> None:
     try:
         app()
     except SystemExit as done:
-        if not _app.EXIT_AT_ONCE:
+        if not EXIT_AT_ONCE.is_set():
             raise
         # Its outputs are final: leave without the interpreter's teardown (PyTorch's takes 0.5 to 2.5 s
         # here), so that a node stopped by Ctrl-C or SIGTERM is gone within 2 s.

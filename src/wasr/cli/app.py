@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import typer
 from typer.core import TyperGroup
 
@@ -10,7 +12,7 @@ from ..errors import InputError
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
 USER_ERRORS = (InputError, OSError)
 #: Set by a command that leaves nothing open when it returns (``wasr ros2``): the process then ends at once.
-EXIT_AT_ONCE = False
+EXIT_AT_ONCE = threading.Event()
 
 
 def fail(error: Exception) -> None:

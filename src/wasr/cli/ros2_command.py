@@ -7,13 +7,14 @@ from typing import Optional
 
 import typer
 
-from . import app as app_state
-from .app import app
+from ..inference.sources.topics import PACINGS
+from .app import EXIT_AT_ONCE, app
 from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
                       QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
-                      live_view, open_detector)
+                      _choices, live_view, open_detector)
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
+Pacing = _choices("Pacing", PACINGS)
 
 
 @app.command()
@@ -49,6 +50,9 @@ def ros2(
     edge_tolerance: float = EDGE_TOLERANCE,
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (default: run until "
                                              "Ctrl-C or SIGTERM)", rich_help_panel=RUN),
+    pacing: Pacing = typer.Option("fresh", help="fresh: when the newest image is older than a third of the camera's "
+                                  "period, wait for the next (lower latency); newest: take it at once (more "
+                                  "frames/s)", rich_help_panel=RUN),
 ) -> None:
     """Run as a ROS 2 node on DDS (Cyclone DDS; ROS_DOMAIN_ID and CYCLONEDDS_URI as every ROS 2 node).
 
@@ -63,13 +67,13 @@ def ros2(
     spec = NodeSpec.from_options(image_topic, camera_info_topic, imu_topic, calib, imu_rotation, roll_offset,
                                  pitch_offset, max_gap, camera_height, clock_offset, namespace=namespace,
                                  frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames,
-                                 edge_tolerance=edge_tolerance)
+                                 edge_tolerance=edge_tolerance, pacing=pacing.value)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){live_view(foxglove)}; Ctrl-C stops")
     run = node.run()
-    app_state.EXIT_AT_ONCE = True  # the node closed its outputs and left the domain
+    EXIT_AT_ONCE.set()  # the node closed its outputs and left the domain
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "
                f"{sum(counts.malformed.values())} malformed messages" + (f"; recorded {record}" if record else ""))

@@ -26,6 +26,7 @@ from ..errors import InputError
 from . import loop
 from .runs import PredictRun
 from .sources.bag import BagOptions
+from .sources.topics import PACINGS
 from .spec import check_edge_tolerance
 
 log = logging.getLogger(__name__)
@@ -39,7 +40,8 @@ class NodeSpec:
     ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`),
     ``max_frames`` (None: until stopped), ``silent_s`` (no image for this long is reported), ``imu_wait_s``
     (how long a frame waits for the IMU sample after its stamp), ``edge_tolerance`` (the water edge simplified
-    to this many pixels in every output; 0: a vertex per column)."""
+    to this many pixels in every output; 0: a vertex per column), ``pacing`` (``fresh``: wait for the next image
+    rather than start on a stale one; ``newest``: take the newest at once; :mod:`.sources.topics`)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
@@ -50,6 +52,7 @@ class NodeSpec:
     silent_s: float = 2.0
     imu_wait_s: float = 0.2
     edge_tolerance: float = 0.0
+    pacing: str = "fresh"
 
     def __post_init__(self):
         names = [("namespace", self.namespace)] + [(n, getattr(self.topics, n)) for n in (
@@ -69,6 +72,8 @@ class NodeSpec:
             from .sinks.foxglove import address
 
             address(self.foxglove)
+        if self.pacing not in PACINGS:
+            raise InputError(f"--pacing {self.pacing!r}: choose {' or '.join(PACINGS)}")
 
     @classmethod
     def from_options(cls, image_topic="/camera/image_raw", camera_info_topic=None, imu_topic=None, calib=None,
@@ -131,7 +136,7 @@ class Node:
         try:
             with (stop or loop.StopOnSignal()) as stop:
                 source = TopicSource(self.participant, spec.topics, self.detector.config, stop, spec.max_frames,
-                                     bag.write if bag else None, spec.imu_wait_s)
+                                     bag.write if bag else None, spec.imu_wait_s, spec.pacing)
                 self.counts = source.counts
                 sinks = [Publish(self.participant, spec.namespace, spec.frame_id, source.counts,
                                  lambda frame: source.arrived, spec.edge_tolerance)]

@@ -3,7 +3,13 @@ camera's roll and pitch from the IMU topic interpolated at its stamp and the cam
 topic (or a calibration file), as a bag's (:mod:`.bag`, the same :class:`~.bag.BagOptions`).
 
 Never behind: Cyclone DDS's thread keeps only the newest image; one the loop has not taken when a
-newer one comes is dropped and counted (:class:`Counts`), never queued.  A message that cannot be
+newer one comes is dropped and counted (:class:`Counts`), never queued.  Fresh (``pacing="fresh"``,
+the default): when the loop asks for a frame and the newest image is older than a third of the
+camera's period (the median interval of its last arrivals), it waits for the next image, due within
+two thirds of a period, rather than start on a stale one (with the next image's wait, the lowest
+mean age of the results; it takes the old one if the next is late).  ``pacing="newest"`` takes the
+newest at once: more frames a second when inference is slower than the camera, each older by up
+to a period.  A message that cannot be
 read (an unsupported encoding, a step that does not fit its data, an IMU without orientation, a
 CameraInfo without K) is logged, counted and skipped.  Live: never resumed; it runs until ``stop``
 is requested or ``max_frames`` were given.  Not in the ``wasr predict`` registry: the ROS 2 node
@@ -31,6 +37,27 @@ from .bag import BagOptions, check_topics
 log = logging.getLogger(__name__)
 
 IMU_SAMPLES = 4096  # the IMU samples kept for interpolation (40 s at 100 Hz)
+PACINGS = ("fresh", "newest")
+
+
+class Period:
+    """The camera's period: the median interval of the last arrivals of its images."""
+
+    def __init__(self, kept: int = 9):
+        self._arrivals: deque = deque(maxlen=kept)
+
+    def arrived(self, at: float) -> None:
+        self._arrivals.append(at)
+
+    def wait(self, now: float) -> float:
+        """How long to wait for the next image rather than take the newest (it arrived last): none when it is
+        younger than a third of a period (or the period is not known yet); else until the next is due, with
+        a sixth of a period's grace."""
+        if len(self._arrivals) < 3:
+            return 0.0
+        period = float(np.median(np.diff(self._arrivals)))
+        age = now - self._arrivals[-1]
+        return period * 7 / 6 - age if period / 3 < age < period else 0.0
 
 
 @dataclass
@@ -52,10 +79,12 @@ class TopicSource(FrameSource):
     resume, live, total, fps, palette = "never", True, None, None, None
 
     def __init__(self, participant, options: BagOptions, card, stop, max_frames: int | None = None,
-                 record=None, imu_wait_s: float = 0.2):
+                 record=None, imu_wait_s: float = 0.2, pacing: str = "fresh"):
         """Subscribe to ``options``' topics; ``stop.requested`` ends the frames; ``record(topic, msgtype,
-        message, stamp, offered)`` gets every message read (``offered()``: its publishers' QoS profiles); a frame waits up to ``imu_wait_s`` for the IMU after its stamp."""
+        message, stamp, offered)`` gets every message read (``offered()``: its publishers' QoS profiles); a frame
+        waits up to ``imu_wait_s`` for the IMU after its stamp; ``pacing``: fresh or newest (the module's notes)."""
         check_topics(card, options)
+        self.period = Period() if pacing == "fresh" else None
         self.options, self.stop, self.max_frames, self.imu_wait_s = options, stop, max_frames, imu_wait_s
         self.counts, self._record, self._participant = Counts(), record, participant
         self._newest, self.arrived, self._ready = None, None, threading.Condition()
@@ -93,6 +122,8 @@ class TopicSource(FrameSource):
         with self._ready:
             self.counts.received += 1
             self.counts.last_image = time.monotonic()
+            if self.period is not None:
+                self.period.arrived(self.counts.last_image)
             if self._newest is not None:
                 self.counts.dropped += 1
             self._newest = message
@@ -150,6 +181,10 @@ class TopicSource(FrameSource):
         while not self.stop.requested and (self.max_frames is None or index < self.max_frames):
             with self._ready:
                 self._ready.wait_for(lambda: self._newest is not None or self.stop.requested, timeout=0.1)
+                stale = self._newest
+                wait = self.period.wait(time.monotonic()) if stale is not None and self.period else 0.0
+                if wait > 0:
+                    self._ready.wait_for(lambda: self._newest is not stale or self.stop.requested, timeout=wait)
                 message, self._newest, arrived = self._newest, None, self.counts.last_image
             if message is None:
                 continue
