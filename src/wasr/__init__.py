@@ -11,6 +11,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "CheckpointError": "wasr.models",
     "Detector": "wasr.inference.detector",
+    "DetectorOptions": "wasr.inference.many",
     "Evaluation": "wasr.evaluation.summary",
     "LabelClass": "wasr.models",
     "LarsOptions": "wasr.evaluation.options",
@@ -24,6 +25,7 @@ _EXPORTS = {
     "get_config": "wasr.models",
     "list_models": "wasr.models",
     "load_weights": "wasr.models",
+    "predict_many": "wasr.inference.many",
     "register_model": "wasr.models",
     "save_weights": "wasr.models",
 }

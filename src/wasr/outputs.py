@@ -12,6 +12,10 @@ is refused instead of interleaving its files).  With the manifest:
   else (a file no wasr command wrote, or another command's output) is refused, listing
   those entries, and nothing is deleted;
 - a run that fails before writing any file leaves no folder it created behind.
+
+Several runs write a tree of such folders (``wasr predict SOURCE...``, one per source), listed in
+the tree's ``.wasr-sources.json`` (:func:`write_sources`); a reader takes from it only the folders
+whose manifest says complete.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from .files import remove_stale_temporaries, write_bytes_atomic
 
 MANIFEST = ".wasr-outputs.json"
 LOCK = ".wasr.lock"
+SOURCES = ".wasr-sources.json"  # a tree of output folders, one per source: which they are
 _LISTED = 8  # entries named in a refusal
 
 
@@ -36,6 +41,41 @@ def _listing(names: list[str]) -> str:
 def _changes(before: dict, after: dict) -> str:
     keys = sorted(set(before) | set(after))
     return "; ".join(f"{k}: {before.get(k)!r} -> {after.get(k)!r}" for k in keys if before.get(k) != after.get(k))
+
+
+def read_manifest(root) -> dict | None:
+    """The manifest of the output folder ``root`` (None: none, or not one)."""
+    try:
+        manifest = json.loads((Path(root) / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(manifest, dict) and isinstance(manifest.get("files"), list)
+    return manifest if ok else None
+
+
+def write_sources(root, sources: dict[str, str]) -> None:
+    """List the runs of a tree of output folders (``wasr predict SOURCE...``) in ``root/SOURCES``:
+    {folder below ``root``: its source}.  A folder that holds one run's outputs is refused."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: is a file, not a folder; --out names the folder to write into")
+    if (root / MANIFEST).is_file():
+        raise InputError(f"{root}: holds the outputs of one run ({MANIFEST}); several sources write a tree of "
+                         "folders, one per source: choose another --out")
+    root.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(root / SOURCES, json.dumps({"command": "predict", "sources": sources}, indent=1).encode())
+
+
+def read_sources(root) -> dict[str, str] | None:
+    """The runs a tree of output folders lists (:func:`write_sources`); None when ``root`` is no such tree."""
+    try:
+        record = json.loads((Path(root) / SOURCES).read_text())
+    except (OSError, ValueError):
+        return None
+    sources = record.get("sources") if isinstance(record, dict) else None
+    if not isinstance(sources, dict):
+        raise InputError(f"{Path(root) / SOURCES}: not a list of sources that wasr predict wrote")
+    return sources
 
 
 class OutputFolder:
@@ -68,13 +108,7 @@ class OutputFolder:
                       if p.is_file() and p not in own and ".tmp-" not in p.name)
 
     def _manifest(self) -> dict | None:
-        path = self.root / MANIFEST
-        try:
-            manifest = json.loads(path.read_text())
-        except (OSError, ValueError):
-            return None
-        ok = isinstance(manifest, dict) and isinstance(manifest.get("files"), list)
-        return manifest if ok else None
+        return read_manifest(self.root)
 
     def _write_manifest(self, files: list[str], complete: bool) -> None:
         record = {"command": self.command, "settings": self.settings, "complete": complete, "files": files}

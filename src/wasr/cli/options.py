@@ -104,11 +104,16 @@ def open_detector(name: str, weights, backend, device, size, quantized):
 
 @contextmanager
 def progress_bar(description: str):
-    """A transient progress bar; yields the ``progress(done, total)`` callback the library calls."""
+    """A transient progress bar; yields the ``progress(done, total, frames_per_s=None)`` callback the library calls."""
     from rich.progress import Progress
 
     with Progress(transient=True) as bar:
         task = bar.add_task(description, total=None)
-        yield lambda done, total: bar.update(task, completed=done, total=total or None)
+
+        def progress(done, total, rate=None):
+            note = f" ({rate:.1f} frames/s)" if rate else ""
+            bar.update(task, completed=done, total=total or None, description=description + note)
+
+        yield progress
 
 

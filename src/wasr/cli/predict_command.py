@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -12,14 +12,15 @@ from .app import app
 from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FRAME_TIMES, HOR, IMU_LOG,
                       IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
-                      Units, angle_options, open_detector, progress_bar)
+                      Units, angle_options, open_detector, parse_size, progress_bar)
 
 
 @app.command()
 def predict(
-    source: str = typer.Argument(..., help="an image, a folder (recursive), a glob, a video, a camera (0, "
-                                 "/dev/video0), a stream URL (rtsp://, http://), a ROS 2 bag (.mcap, .db3), or a "
-                                 "MODS folder"),
+    sources: List[str] = typer.Argument(..., metavar="SOURCE...", help="an image, a folder (recursive), a glob, a "
+                                        "video, a camera (0, /dev/video0), a stream URL (rtsp://, http://), a ROS 2 "
+                                        "bag (.mcap, .db3), or a MODS folder; several (or --ray, --shard-frames): "
+                                        "each into --out/<its name>, a glob naming each match"),
     source_layout: SourceLayout = typer.Option(SourceLayout.tree, help="tree (outputs mirror SOURCE), or mods: "
                                                "SOURCE is a MODS folder; write what `wasr evaluate` reads",
                                                rich_help_panel=SRC),
@@ -71,6 +72,13 @@ def predict(
                                    "--out (only files wasr wrote are removed)", rich_help_panel=RUN),
     max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
                                              "(default 64,000,000)", rich_help_panel=RUN),
+    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="run the sources on Ray: local (a Ray "
+                                      "started for the run, on 127.0.0.1), auto or ray://HOST:PORT (a running "
+                                      "cluster)", rich_help_panel=RUN),
+    workers: int = typer.Option(2, min=1, help="--ray: workers, each holding one model", rich_help_panel=RUN),
+    worker_threads: int = typer.Option(1, min=1, help="--ray: CPU threads of each worker", rich_help_panel=RUN),
+    shard_frames: Optional[int] = typer.Option(None, min=1, help="split each image folder into tasks of this many "
+                                               "frames", rich_help_panel=RUN),
 ) -> None:
     """Segment frames and write masks, overlays and detections (detections.jsonl).
 
@@ -84,18 +92,33 @@ def predict(
     from ..models.resolve import model_to_run
 
     name = model_to_run(weights, model, random_weights)
-    spec = PredictSpec.from_options(
-        source, out, imu_dir=imu_dir, calib=calib, camera_height=camera_height, frame_times=frame_times,
-        angles=angle_options(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap,
-                             roll_offset, pitch_offset, offsets), image_topic=image_topic, imu_topic=imu_topic,
-        camera_info_topic=camera_info_topic, imu_rotation=imu_rotation, stride=stride, max_frames=max_frames,
-        palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
-        max_pixels=max_pixels, edge_tolerance=edge_tolerance)
+    options = dict(imu_dir=imu_dir, calib=calib, camera_height=camera_height, frame_times=frame_times,
+                   angles=angle_options(imu_log, mods_json, sequence, roll, pitch, imu_units, clock_offset, max_gap,
+                                        roll_offset, pitch_offset, offsets), image_topic=image_topic,
+                   imu_topic=imu_topic, camera_info_topic=camera_info_topic, imu_rotation=imu_rotation,
+                   stride=stride, max_frames=max_frames, palette=palette.value, overlay=overlay, masks=masks,
+                   layout=source_layout.value, overwrite=overwrite, max_pixels=max_pixels,
+                   edge_tolerance=edge_tolerance)
+    if len(sources) > 1 or ray or shard_frames:
+        from ..inference.many import DetectorOptions, predict_many
+
+        detector = DetectorOptions(name, weights, backend.value, device.value, parse_size(size) if size else None,
+                                   str(quantized) if quantized else None)
+        with progress_bar("predicting sources" + (f" on Ray ({workers} workers)" if ray else "")) as progress:
+            many = predict_many(sources, out, detector, ray=ray, workers=workers, threads=worker_threads,
+                                shard_frames=shard_frames, progress=progress, **options)
+        _finish(*many.summary())
+        return
+    spec = PredictSpec.from_options(sources[0], out, **options)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
     detector = open_detector(name, weights, backend, device, size, quantized)
     with progress_bar(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else "")) as progress:
         run = run_predict(detector, spec, progress, opened)
-    lines, problems, code = run.summary(out, detector.backend, process_age(), opened.resume)
+    _finish(*run.summary(out, detector.backend, process_age(), opened.resume))
+
+
+def _finish(lines: list[str], problems: list[str], code: int) -> None:
+    """Say what a run did and what went wrong; exit with ``code``."""
     typer.echo("\n".join(lines))
     for problem in problems:
         typer.secho(problem, fg=typer.colors.YELLOW, err=True)

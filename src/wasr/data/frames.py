@@ -40,15 +40,19 @@ _CAMERA = re.compile(r"(\d+)|/dev/video(\d+)")
 
 @dataclass(frozen=True)
 class Selection:
-    """Which frames of a source a run keeps: every ``stride``-th, up to ``max_frames`` (None: all).
-    The one rule for every source; refused on construction when either is below 1."""
+    """Which frames of a source a run keeps: every ``stride``-th, after the ``first`` such frames (a shard
+    of a folder, :mod:`wasr.inference.many`), up to ``max_frames`` (None: all).  The one rule for every
+    source; refused on construction when stride or max frames is below 1, or first below 0."""
 
     stride: int = 1
     max_frames: int | None = None
+    first: int = 0
 
     def __post_init__(self):
         if self.stride < 1 or (self.max_frames is not None and self.max_frames < 1):
             raise InputError(f"stride {self.stride}, max frames {self.max_frames}: both must be 1 or more")
+        if self.first < 0:
+            raise InputError(f"first frame {self.first}: give 0 or more")
 
     def keeps(self, index: int) -> bool:
         """Is the source's ``index``-th frame one of the stride's?"""
@@ -56,16 +60,19 @@ class Selection:
 
     def apply(self, items) -> Iterator:
         """The kept ones of an iterable in the source's order (an iterable, so that a long one is never listed)."""
-        return islice(items, 0, None if self.max_frames is None else self.max_frames * self.stride, self.stride)
+        start = self.first * self.stride
+        return islice(items, start, None if self.max_frames is None else start + self.max_frames * self.stride,
+                      self.stride)
 
     def count(self, total: int) -> int:
         """How many of ``total`` frames are kept."""
-        return min(math.ceil(total / self.stride), self.max_frames or math.inf)
+        return max(0, min(math.ceil(total / self.stride) - self.first, self.max_frames or math.inf))
 
     def settings(self) -> dict:
         """What of it changes a run's outputs (only what differs from every frame)."""
         return ({"stride": self.stride} if self.stride != 1 else {}) | (
-            {"max_frames": self.max_frames} if self.max_frames is not None else {})
+            {"max_frames": self.max_frames} if self.max_frames is not None else {}) | (
+            {"first": self.first} if self.first else {})
 
 
 class Frame:
@@ -346,8 +353,8 @@ class ImageFiles:
     live, fps = False, None
 
     def __init__(self, source, frame_times: dict[str, float] | None = None, stride: int = 1,
-                 max_frames: int | None = None, exclude=()):
-        self.selection = Selection(stride, max_frames)
+                 max_frames: int | None = None, exclude=(), first: int = 0):
+        self.selection = Selection(stride, max_frames, first)
         path = Path(source)
         if path.is_dir():
             files = _walk(path, _Skipped(path, exclude))  # a folder: a sequence

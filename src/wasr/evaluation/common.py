@@ -40,20 +40,33 @@ def not_a_dataset(root: Path, protocol: str, missing: str) -> EvaluationError:
                            f"(no {missing}){hint}")
 
 
-def check_missing(absent: list[Path], found: int, missing: str, predictions: Path, strays: list[str] = ()) -> None:
-    """Stop on missing prediction files (count and first paths) unless ``missing == "skip"``; ``strays``:
-    entries of ``predictions`` that belong to no frame (a misspelt sequence folder), named in the error."""
-    if not Path(predictions).is_dir():
-        raise EvaluationError(f"{predictions}: the predictions folder does not exist")
+def unfinished_note(predictions) -> str:
+    """What a tree of runs (:class:`~.predictions.PredictionFiles`) says of its sources that did not finish."""
+    names = predictions.unfinished
+    if not names:
+        return ""
+    listed = ", ".join(names[:8]) + (f", ... ({len(names) - 8} more)" if len(names) > 8 else "")
+    return (f"{predictions.root}: {len(names)} sources did not finish, their predictions are not read: {listed} "
+            "(rerun the same wasr predict to finish them)")
+
+
+def check_missing(absent: list[Path], found: int, missing: str, predictions, strays: list[str] = ()) -> None:
+    """Stop on missing prediction files (count and first paths, and the sources of a tree that did not
+    finish) unless ``missing == "skip"``; ``predictions``: a :class:`~.predictions.PredictionFiles`;
+    ``strays``: its entries that belong to no frame (a misspelt sequence folder), named in the error."""
+    if not predictions.root.is_dir():
+        raise EvaluationError(f"{predictions.root}: the predictions folder does not exist")
     if absent and missing == "error":
         listing = "\n  ".join(str(p) for p in absent[:5])
-        extra = (f"\n{predictions} holds {', '.join(strays[:5])}{', ...' if len(strays) > 5 else ''}, which "
+        extra = (f"\n{predictions.root} holds {', '.join(strays[:5])}{', ...' if len(strays) > 5 else ''}, which "
                  "belong to no frame of the dataset (a misspelt name?)") if strays else ""
+        extra += f"\n{unfinished_note(predictions)}" if predictions.unfinished else ""
         raise EvaluationError(f"{len(absent)} of {len(absent) + found} prediction files are missing, e.g.\n  "
                               f"{listing}{extra}\nWrite them, or score the frames that have one (--skip-missing, "
                               "missing='skip').")
     if not found:
-        raise EvaluationError(f"{predictions}: no prediction files for this dataset")
+        raise EvaluationError(f"{predictions.root}: no prediction files for this dataset"
+                              + (f"\n{unfinished_note(predictions)}" if predictions.unfinished else ""))
 
 
 def run_frames(score, tasks: list, workers: int = 1, progress=None) -> list:

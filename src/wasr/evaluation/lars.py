@@ -199,21 +199,22 @@ def evaluate_lars(dataset, predictions, options: LarsOptions, progress=None) -> 
     from ..data.datasets import read_image_list
     from .common import EvaluationError, check_missing, not_a_dataset, run_frames
     from .options import Protocol
+    from .predictions import PredictionFiles
     from .summary import Evaluation, Summary
 
-    root, predictions = Path(dataset), Path(predictions)
+    root, predictions = Path(dataset), PredictionFiles(predictions)
     listed, annotations_path = root / "image_list.txt", root / "panoptic_annotations.json"
     for path in (listed, annotations_path):
         if not path.is_file():
             raise not_a_dataset(root, "lars", path.name)
     annotations = read_panoptic_annotations(annotations_path)
     frames_list = read_image_list(listed)
-    present = [n for n in frames_list if (predictions / f"{n}.png").is_file()]
-    absent = [predictions / f"{n}.png" for n in frames_list if n not in set(present)]
+    present = [n for n in frames_list if predictions.path(f"{n}.png").is_file()]
+    absent = [predictions.path(f"{n}.png") for n in frames_list if n not in set(present)]
     check_missing(absent, len(present), options.missing.value, predictions)
     unannotated = [n for n in present if n not in annotations]
     if unannotated:
         raise EvaluationError(f"{annotations_path}: no panoptic annotation for {unannotated[0]}")
-    tasks = [(n, predictions / f"{n}.png", annotations[n]) for n in present]
+    tasks = [(n, predictions.path(f"{n}.png"), annotations[n]) for n in present]
     results = run_frames(partial(_score, root=root, palette=options.palette.value), tasks, options.workers, progress)
-    return Evaluation(Summary(Protocol.LARS, summarise(results), {}, len(absent)), results)
+    return Evaluation(Summary(Protocol.LARS, summarise(results), {}, len(absent), predictions.unfinished), results)

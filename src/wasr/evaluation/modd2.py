@@ -345,10 +345,10 @@ def evaluate_modd2(dataset, predictions, options: Modd2Options, progress=None) -
     from ..files import inside
     from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
     from .options import Protocol
-    from .predictions import set_palette
+    from .predictions import PredictionFiles, set_palette
     from .summary import Evaluation, Summary
 
-    root, predictions = Path(dataset), Path(predictions)
+    root, predictions = Path(dataset), PredictionFiles(predictions)
     annotations = root / ("annotationsV2_rectified" if options.rectified else "annotationsV2")
     if not annotations.is_dir():
         raise not_a_dataset(root, "modd2", f"{annotations.name}/")
@@ -357,12 +357,13 @@ def evaluate_modd2(dataset, predictions, options: Modd2Options, progress=None) -
         truth = annotations / sequence / "ground_truth"
         if not truth.is_dir():
             continue
-        folder = predictions / f"seq{number:02d}"
+        folder = f"seq{number:02d}"
         if options.method:
-            folder = inside(predictions, f"seq{number:02d}/{options.method}", "method")
+            inside(predictions.root, f"{folder}/{options.method}", "method")  # refused when it leaves the folder
+            folder = f"{folder}/{options.method}"
         boat = root / "USV_parts_masks" / f"{sequence.split('-')[0]}_L.png"
         for mat in sorted(truth.glob("*.mat")):
-            prediction = folder / f"{mat.stem}_pred.png"
+            prediction = predictions.path(f"{folder}/{mat.stem}_pred.png")
             if prediction.is_file():
                 tasks.append((sequence, mat, prediction, boat if boat.is_file() else None))
             else:
@@ -374,5 +375,5 @@ def evaluate_modd2(dataset, predictions, options: Modd2Options, progress=None) -
     results = run_frames(partial(_score, palette=palette, sky_holes=options.sky_holes.value), tasks,
                          options.workers, progress)
     summary = Summary(Protocol.MODD2, summarise(results), group_by(results, lambda r: r.name.split("/")[0],
-                                                                   summarise), len(absent))
+                                                                   summarise), len(absent), predictions.unfinished)
     return Evaluation(summary, results)

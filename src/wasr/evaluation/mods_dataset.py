@@ -17,7 +17,7 @@ from ..masks import require_size
 from .common import EvaluationError, check_missing, group_by, not_a_dataset, run_frames
 from .mods import FrameResult, evaluate_frame, summarise
 from .options import ModsOptions, OffsetSource, Protocol
-from .predictions import read_prediction, resize_nearest, set_palette
+from .predictions import PredictionFiles, read_prediction, resize_nearest, set_palette
 from .summary import Evaluation, Summary
 
 
@@ -94,7 +94,7 @@ def _score(task: _Task, palette: tuple) -> FrameResult:
 def evaluate_mods(dataset, predictions, options: ModsOptions, progress=None) -> Evaluation:
     """Score ``predictions/<sequence>/<frame>.png`` against a MODS folder (what
     :func:`wasr.evaluation.evaluate` runs for ``"mods"``)."""
-    root, predictions = Path(dataset), Path(predictions)
+    root, predictions = Path(dataset), PredictionFiles(predictions)
     if not (root / ANNOTATIONS).is_file():
         raise not_a_dataset(root, "mods", ANNOTATIONS)
     layout = ModsLayout(root, options.calibration, EvaluationError)
@@ -106,7 +106,7 @@ def evaluate_mods(dataset, predictions, options: ModsOptions, progress=None) -> 
         calibration = load_calibration(seq.calibration)
         roll_offset, pitch_offset = offsets(seq.folder)
         for frame in seq.frames:
-            prediction = frame.prediction(predictions)
+            prediction = predictions.path(frame.prediction("").as_posix())
             if not prediction.is_file():
                 absent.append(prediction)
                 continue
@@ -119,7 +119,7 @@ def evaluate_mods(dataset, predictions, options: ModsOptions, progress=None) -> 
                                calibration.K, calibration.dist, frame.exhaustive, seq.ignore_mask, seq.folder,
                                frame.name, rules))
     folders = {seq.folder for seq in layout.sequences}
-    strays = sorted(p.name for p in predictions.iterdir() if p.name not in folders) if predictions.is_dir() else []
+    strays = [name for name in predictions.entries() if name not in folders]
     check_missing(absent, len(tasks), options.missing.value, predictions, strays)
     no_horizon = [t.horizon for t in tasks if not t.horizon.is_file()]
     if no_horizon:
@@ -129,6 +129,6 @@ def evaluate_mods(dataset, predictions, options: ModsOptions, progress=None) -> 
     palette = set_palette((t.prediction for t in tasks), options.palette.value)  # once; each frame checked against it
     results = run_frames(partial(_score, palette=palette), tasks, options.workers, progress)
     summary = Summary(Protocol.MODS, summarise(results), group_by(results, lambda r: r.sequence, summarise),
-                      len(absent))
+                      len(absent), predictions.unfinished)
     return Evaluation(summary, results)
 

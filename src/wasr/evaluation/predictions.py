@@ -9,6 +9,9 @@ colours found and the palettes that would fit.  The LaRS evaluator counts other 
 wrong; that is kept for a few odd pixels, and a file that is mostly other colours, or
 wholly in another palette, is an error there too.  16-bit PNGs are read exactly: label
 values as they are, colours that are 8-bit colours scaled by 257; anything else is refused.
+
+Where the files are (:class:`PredictionFiles`): a folder, or a tree that ``wasr predict SOURCE...``
+wrote, one folder per source, of which only the finished sources are read.
 """
 
 from __future__ import annotations
@@ -18,12 +21,47 @@ from pathlib import Path
 import numpy as np
 
 from ..imageio import ImageError
+from ..outputs import read_manifest, read_sources
 from ..palettes import PALETTES
 
 CLASSES = "0 obstacle, 1 water, 2 sky"
 WRONG = 255  # the label of a pixel counted as wrong (LaRS), never a class
 
 MIN_SHARE = 0.05  # of the pixels in a palette's water and sky colours, for that palette to fit
+
+
+class PredictionFiles:
+    """The prediction files of a set: those below the folder ``root``, or, when ``root`` is a tree of
+    runs that ``wasr predict SOURCE...`` wrote (its ``.wasr-sources.json``), the PNGs that the
+    sources' finished runs list in their manifests, by their paths below their run's folder;
+    ``unfinished`` names the sources whose run did not finish (their files are not read)."""
+
+    def __init__(self, root):
+        self.root, self.unfinished, self._index = Path(root), [], None
+        sources = read_sources(self.root)
+        if sources is None:
+            return
+        self._index, owners = {}, {}
+        for name in sources:
+            manifest = read_manifest(self.root / name)
+            if manifest is None or manifest.get("complete") is not True:
+                self.unfinished.append(name)
+                continue
+            for file in (f for f in manifest["files"] if f.endswith(".png")):
+                if file in self._index:
+                    raise ImageError(f"{self.root}: the sources {owners[file]} and {name} both hold {file}; "
+                                     "score each source's folder alone")
+                self._index[file], owners[file] = self.root / name / file, name
+
+    def path(self, relative: str) -> Path:
+        """The file of ``relative`` (``<sequence>/<frame>.png``); where a folder would hold it when there is none."""
+        return self.root / relative if self._index is None else self._index.get(relative, self.root / relative)
+
+    def entries(self) -> list[str]:
+        """The names at the top of the set (a folder's entries, the tree's first path components)."""
+        if self._index is None:
+            return sorted(p.name for p in self.root.iterdir()) if self.root.is_dir() else []
+        return sorted({file.split("/")[0] for file in self._index})
 
 
 def _decode(path) -> np.ndarray:

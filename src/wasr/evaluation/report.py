@@ -46,6 +46,8 @@ def _figures(scores: Scores) -> dict:
 def summary_record(summary: Summary) -> dict:
     """The content of summary.json."""
     record = {"protocol": summary.protocol.value, **_figures(summary.scores), "missing_predictions": summary.missing}
+    if summary.unfinished:
+        record["unfinished_sources"] = summary.unfinished
     if summary.sequences:
         record["sequences"] = {name: _figures(scores) for name, scores in summary.sequences.items()}
     return record
@@ -127,6 +129,8 @@ def report_text(evaluation: Evaluation, paths: dict[str, Path]) -> str:
     lines = [table(evaluation.summary)]
     if evaluation.summary.missing:
         lines.append(f"{evaluation.summary.missing} frames had no prediction and were not scored")
+    if evaluation.summary.unfinished:
+        lines.append(f"sources not finished (not read): {', '.join(evaluation.summary.unfinished)}")
     written = ", ".join(p.name for key, p in paths.items() if key != "summary")
     return "\n".join([*lines, f"wrote {paths['summary']}, {written}"])
 

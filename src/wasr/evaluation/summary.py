@@ -99,13 +99,15 @@ Scores = ModsScores | Modd2Scores | LarsScores
 
 @dataclass(frozen=True)
 class Summary:
-    """A protocol's scores over the set and per sequence (MODS, MODD2; empty for LaRS), and how many
-    frames had no prediction (skipped, with ``missing="skip"``)."""
+    """A protocol's scores over the set and per sequence (MODS, MODD2; empty for LaRS), how many
+    frames had no prediction (skipped, with ``missing="skip"``), and the sources of a tree of
+    prediction runs that did not finish (not read, :class:`~.predictions.PredictionFiles`)."""
 
     protocol: Protocol
     scores: Scores
     sequences: dict[str, Scores] = field(default_factory=dict)
     missing: int = 0
+    unfinished: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)

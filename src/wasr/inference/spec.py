@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..data.frames import Selection
+from ..data.frames import Selection, source_kind
 from ..data.rosbag import is_bag
 from ..errors import InputError
 from .horizons import HorizonSource
@@ -66,6 +66,10 @@ class PredictSpec:
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
         check_edge_tolerance(self.edge_tolerance)
+        if self.selection.first and (self.layout != "tree" or is_bag(self.source)
+                                     or source_kind(self.source) != "images"):
+            raise InputError(f"{self.source}: a run from a later frame on (first {self.selection.first}) is for "
+                             "image folders (a shard of one); give a video, bag or MODS folder whole")
         if self.bag is not None and not is_bag(self.source):
             raise InputError(f"bag options are for ROS 2 bags (.mcap, .db3); {self.source} is not one")
 

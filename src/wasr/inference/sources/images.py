@@ -22,7 +22,7 @@ class Images(FrameSource):
     def __init__(self, spec, card):
         horizon = require_horizons(card, spec.horizons)
         self.files = ImageFiles(spec.source, spec.frame_times, spec.selection.stride, spec.selection.max_frames,
-                                exclude=spec.own_folders)
+                                exclude=spec.own_folders, first=spec.selection.first)
         self.horizons = spec.horizons if spec.horizons and spec.horizons.wanted(card) else None
         self.mask_dir = spec.horizons.imu_dir if self.horizons and card.imu else None
         self.origin, self.total = self.files.source, len(self.files)

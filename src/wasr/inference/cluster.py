@@ -1,0 +1,97 @@
+"""The tasks of :func:`.many.predict_many` on a Ray cluster (the ``ray`` extra).
+
+Each worker is an actor (:class:`Worker`) that holds one Detector, built once, and runs a task
+with :func:`.predict.predict`: the same loop, sources and sinks as a run in one process, writing
+into the shared ``--out`` tree (a cluster of many machines needs it on a shared file system).
+The driver keeps every worker busy with the next task, and reports each result as it comes.  A
+worker that dies is restarted once and its task run again (the task's folder is then redone as
+its source resumes); a task that fails is reported by name.  ``ray="local"`` starts a Ray for the
+run, its node on 127.0.0.1 and without the dashboard, and stops it at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import replace
+
+from ..errors import MissingPackage
+from .many import DetectorOptions, ManyRun, Task, describe
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise MissingPackage("--ray needs Ray; install the ray extra: pip install 'wasr[ray]'") from None
+    return ray
+
+
+class Worker:
+    """One Detector on ``threads`` CPU threads; :meth:`run` predicts a task's spec with it."""
+
+    def __init__(self, options: DetectorOptions, threads: int):
+        import cv2
+
+        cv2.setNumThreads(threads)
+        if options.backend == "torch":
+            import torch
+
+            torch.set_num_threads(threads)
+        self.detector = options.open()
+
+    def ready(self) -> str:
+        return self.detector.backend
+
+    def run(self, spec):
+        from .predict import predict
+
+        return predict(self.detector, spec)
+
+
+def start(address: str, cpus: int) -> bool:
+    """Connect to the cluster at ``address``, or start one on 127.0.0.1 (``local``); True when started here."""
+    ray = _ray()
+    if ray.is_initialized():
+        return False
+    if address == "local":
+        ray.init(num_cpus=cpus, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
+                 logging_level=logging.WARNING)
+        return True
+    ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+    return False
+
+
+def run_on_ray(tasks: list[Task], options: DetectorOptions, address: str, workers: int, threads: int,
+               result: ManyRun, report) -> None:
+    """Run ``tasks`` on ``workers`` actors of the cluster at ``address``; ``report(task, seconds, run=, error=)``."""
+    ray = _ray()
+    if options.backend == "auto":  # one choice for every worker, so that they write the same outputs
+        options = replace(options, backend=options.open().backend)
+    started = start(address, workers * threads)
+    try:
+        remote = ray.remote(Worker).options(num_cpus=threads, num_gpus=1 if options.device.startswith("cuda") else 0,
+                                            max_restarts=1, max_task_retries=1)
+        pool = [remote.remote(options, threads) for _ in range(min(workers, len(tasks)) or 1)]
+        ray.get([worker.ready.remote() for worker in pool])
+        result.ready = time.perf_counter()
+        queue, pending = list(tasks), {}
+        while queue or pending:
+            while queue and pool:
+                worker, task = pool.pop(), queue.pop(0)
+                pending[worker.run.remote(task.spec)] = (task, worker, time.perf_counter())
+            (done,), _ = ray.wait(list(pending), num_returns=1)
+            task, worker, begun = pending.pop(done)
+            pool.append(worker)
+            try:
+                run = ray.get(done)
+            except ray.exceptions.RayTaskError as e:
+                report(task, time.perf_counter() - begun, error=describe(e.cause))
+            except ray.exceptions.RayActorError as e:
+                report(task, time.perf_counter() - begun, error=f"its worker died twice ({e.__class__.__name__}); "
+                       "a rerun redoes it")
+            else:
+                report(task, time.perf_counter() - begun, run)
+    finally:
+        if started:
+            ray.shutdown()
