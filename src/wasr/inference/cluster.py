@@ -12,10 +12,11 @@ run, its node on 127.0.0.1 and without the dashboard, and stops it at the end.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import replace
 
-from ..errors import MissingPackage
+from ..errors import InputError, MissingPackage
 from .many import DetectorOptions, ManyRun, Task, describe
 
 
@@ -49,31 +50,53 @@ class Worker:
         return predict(self.detector, spec)
 
 
+# Ray's switch for a node that only its own machine reaches (read when Ray is imported, and by the processes it
+# starts): the node's address is 127.0.0.1 and every server of it listens there.  ``_node_ip_address="127.0.0.1"``
+# does not do it: Ray replaces a loopback address by the machine's.
+LOOPBACK_ONLY = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
 def start(address: str, cpus: int) -> bool:
-    """Connect to the cluster at ``address``, or start one on 127.0.0.1 (``local``); True when started here."""
-    ray = _ray()
-    if ray.is_initialized():
-        return False
+    """Connect to the cluster at ``address``, or start one of ``cpus`` CPUs on 127.0.0.1 only (``local``), without
+    the dashboard; True when started here."""
+    before = os.environ.get(LOOPBACK_ONLY)
     if address == "local":
-        ray.init(num_cpus=cpus, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
-                 logging_level=logging.WARNING)
-        return True
-    ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
-    return False
+        os.environ[LOOPBACK_ONLY] = "0"
+    try:
+        ray = _ray()
+        if ray.is_initialized():
+            return False
+        if address != "local":
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+            return False
+        ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    finally:
+        if before is None:
+            os.environ.pop(LOOPBACK_ONLY, None)
+        else:
+            os.environ[LOOPBACK_ONLY] = before
+    if ray.util.get_node_ip_address() != "127.0.0.1":
+        ray.shutdown()
+        raise InputError(f"--ray local: Ray was imported in this process before wasr could keep its node on "
+                         f"127.0.0.1 (set {LOOPBACK_ONLY}=0 before importing it), or call ray.init() yourself first")
+    return True
 
 
 def run_on_ray(tasks: list[Task], options: DetectorOptions, address: str, workers: int, threads: int,
                result: ManyRun, report) -> None:
     """Run ``tasks`` on ``workers`` actors of the cluster at ``address``; ``report(task, seconds, run=, error=)``."""
-    ray = _ray()
     if options.backend == "auto":  # one choice for every worker, so that they write the same outputs
         options = replace(options, backend=options.open().backend)
     started = start(address, workers * threads)
+    ray = _ray()
     try:
         remote = ray.remote(Worker).options(num_cpus=threads, num_gpus=1 if options.device.startswith("cuda") else 0,
                                             max_restarts=1, max_task_retries=1)
         pool = [remote.remote(options, threads) for _ in range(min(workers, len(tasks)) or 1)]
-        ray.get([worker.ready.remote() for worker in pool])
+        try:
+            ray.get([worker.ready.remote() for worker in pool])
+        except ray.exceptions.RayActorError as e:
+            raise InputError(f"the Ray workers could not open the model {options.model}: {e}") from None
         result.ready = time.perf_counter()
         queue, pending = list(tasks), {}
         while queue or pending:

@@ -1,0 +1,43 @@
+"""`wasr predict SOURCE... --ray`: the sources on a local Ray of 2 CPUs (one for the module: its start is slow)."""
+
+import psutil
+import pytest
+
+from test_predict_many import OPTIONS, inputs, tree_files  # noqa: F401 -- inputs: the sources' fixture
+from wasr.inference import cluster
+from wasr.inference.many import predict_many
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """Ray, imported by wasr when it starts the local node (what keeps its servers on 127.0.0.1)."""
+    assert cluster.start("local", 2)
+    import ray
+
+    yield ray
+    ray.shutdown()
+
+
+def test_the_local_ray_listens_on_loopback_only(local_ray):
+    assert local_ray.util.get_node_ip_address() == "127.0.0.1"
+    ours = {psutil.Process().pid, *(p.pid for p in psutil.Process().children(recursive=True))}
+    listening = {(c.laddr.ip, c.laddr.port) for c in psutil.net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN and c.pid in ours}
+    assert listening  # the node's servers (GCS, raylet, workers)
+    assert {ip for ip, _ in listening} <= {"127.0.0.1", "::ffff:127.0.0.1", "::1"}, listening
+
+
+def test_on_ray_the_tree_is_the_one_process_run_s_and_a_failing_source_is_named(local_ray, inputs, tmp_path):
+    sources = [str(inputs / "v*.mp4"), inputs / "imgs", inputs / "bad.mp4"]
+    here = predict_many(sources, tmp_path / "here", OPTIONS, shard_frames=2)
+    seen = []
+    on_ray = predict_many(sources, tmp_path / "ray", OPTIONS, shard_frames=2, ray="local", workers=2,
+                          progress=lambda done, total, rate: seen.append((done, total, rate)))
+    assert tree_files(tmp_path / "ray") == tree_files(tmp_path / "here")  # masks, records, manifests, sources
+    assert len(tree_files(tmp_path / "ray")) == 1 + 2 * 2 + 3 * 2 + 5  # sources, 5 runs' manifests and records
+    assert on_ray.failed == here.failed == {"bad": f"{inputs / 'bad.mp4'}: not a readable video (corrupt or an "
+                                                   "unsupported codec)"}
+    assert on_ray.written == 11 and sorted(on_ray.runs) == sorted(here.runs)
+    assert [(done, total) for done, total, _ in seen] == [(k, 6) for k in range(1, 7)]
+    assert seen[-1][2] == pytest.approx(on_ray.frames_per_s, rel=0.5) and seen[-1][2] > 0
+    assert local_ray.is_initialized()  # a Ray the run did not start is left running
