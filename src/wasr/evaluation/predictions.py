@@ -22,6 +22,7 @@ import numpy as np
 
 from ..imageio import ImageError
 from ..outputs import read_manifest, read_sources
+from .common import EvaluationError
 from ..palettes import PALETTES
 
 CLASSES = "0 obstacle, 1 water, 2 sky"
@@ -49,7 +50,7 @@ class PredictionFiles:
                 continue
             for file in (f for f in manifest["files"] if f.endswith(".png")):
                 if file in self._index:
-                    raise ImageError(f"{self.root}: the sources {owners[file]} and {name} both hold {file}; "
+                    raise EvaluationError(f"{self.root}: the sources {owners[file]} and {name} both hold {file}; "
                                      "score each source's folder alone")
                 self._index[file], owners[file] = self.root / name / file, name
 
