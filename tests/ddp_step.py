@@ -1,11 +1,14 @@
 """Run by test_training_ddp.py: one epoch of DDP training on two CPU processes (gloo).
 
 Each rank writes its weights and batch-norm statistics after training, the rate of each
-optimizer group at every step and the schedule's total (Lightning's
-estimated_stepping_batches) to OUT/rank<r>.pt.
-Usage: python ddp_step.py DATA_ROOT OUT
+optimizer group at every step, a digest of its weights after each step and the schedule's total
+(Lightning's estimated_stepping_batches) to OUT/rank<r>.pt.
+Usage: python ddp_step.py DATA_ROOT OUT [NODES]: one node, two devices (Lightning starts the second
+process); NODES 2: this process is the one device of node NODE_RANK (with MASTER_ADDR, MASTER_PORT and
+LOCAL_RANK=0 in the environment, as torchrun or SLURM set them).
 """
 
+import hashlib
 import sys
 from pathlib import Path
 
@@ -22,15 +25,22 @@ from wasr.training.sync_bn import synchronise_batch_norm
 
 class Dump(L.Callback):
     def __init__(self):
-        self.rates = []
+        self.rates, self.digests = [], []
 
     def on_train_batch_start(self, trainer, module, batch, batch_idx):
         self.rates.append([group["lr"] for group in trainer.optimizers[0].param_groups])
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+        digest = hashlib.sha256()
+        for value in module.model.state_dict().values():
+            digest.update(value.detach().contiguous().numpy().tobytes())
+        self.digests.append(digest.hexdigest())
 
     def on_train_end(self, trainer, module):
         state = {k: v.detach().clone() for k, v in module.model.state_dict().items()}
         sync = [type(m).__name__ for m in module.model.modules() if "BatchNorm" in type(m).__name__]
         torch.save({"state": state, "batchnorm_types": sorted(set(sync)), "rates": torch.tensor(self.rates),
+                    "digests": self.digests, "world_size": trainer.world_size, "num_nodes": trainer.num_nodes,
                     "total": int(trainer.estimated_stepping_batches)},
                    Path(sys.argv[2]) / f"rank{trainer.global_rank}.pt")
 
@@ -45,7 +55,8 @@ def main():
     module = WaSRTraining(config)
     train = TrainingSet(MaSTr1325(root, imu=True), Preprocess(get_config("wasr_resnet18_imu"), (64, 48)), None, 0)
     data = WaSRData(config, train, None, module.progress)
-    trainer = L.Trainer(accelerator="cpu", devices=2, strategy="ddp", max_epochs=1,
+    nodes = int(sys.argv[3]) if len(sys.argv) > 3 else 1  # not NODE_RANK: Lightning sets it for the process it starts
+    trainer = L.Trainer(accelerator="cpu", devices=2 // nodes, num_nodes=nodes, strategy="ddp", max_epochs=1,
                         use_distributed_sampler=False, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[Dump()])
     module.model = synchronise_batch_norm(module.model, on_cpu=True)  # what wasr train does for sync_batchnorm

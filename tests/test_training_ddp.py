@@ -1,5 +1,7 @@
 """Distributed training without GPUs: Lightning DDP on two CPU processes (gloo)."""
 
+import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -13,17 +15,60 @@ from wasr.training.config import load_config
 from wasr.training.plan import plan, poly
 
 
+SCRIPT = Path(__file__).with_name("ddp_step.py")
+# One thread per process in both runs, so that they compute alike (Lightning would otherwise give each process
+# the CPUs over its node's devices: 1 thread on the two-device node, 2 on a node of one).
+ONE_THREAD = {"OMP_NUM_THREADS": "1"}
+
+
+def ranks(out: Path) -> tuple[dict, dict]:
+    return tuple(torch.load(out / f"rank{r}.pt", weights_only=True) for r in (0, 1))
+
+
 @pytest.fixture(scope="module")
 def ddp_run(tmp_path_factory):
-    """One epoch of 6 images on two CPU ranks (tests/ddp_step.py): each rank's dump."""
+    """One epoch of 6 images on two CPU ranks of one node (tests/ddp_step.py): each rank's dump."""
     tmp_path = tmp_path_factory.mktemp("ddp")
     root = write_mastr(generate_scenes(4, 6, (64, 48)), tmp_path / "data")
-    script = Path(__file__).with_name("ddp_step.py")
-    result = subprocess.run([sys.executable, str(script), str(root), str(tmp_path / "out")],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run([sys.executable, str(SCRIPT), str(root), str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=300, env={**os.environ, **ONE_THREAD})
     assert result.returncode == 0, result.stderr[-3000:]
-    rank0, rank1 = (torch.load(tmp_path / "out" / f"rank{r}.pt", weights_only=True) for r in (0, 1))
-    return rank0, rank1, root
+    return *ranks(tmp_path / "out"), root
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def two_nodes(ddp_run, tmp_path_factory):
+    """The same epoch on two "nodes" of one process each, started as torchrun or SLURM start them: NODE_RANK 0
+    and 1, LOCAL_RANK 0, MASTER_ADDR 127.0.0.1 (gloo binds there)."""
+    out = tmp_path_factory.mktemp("nodes")
+    env = {**os.environ, **ONE_THREAD, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(free_port()),
+           "LOCAL_RANK": "0", "GLOO_SOCKET_IFNAME": "lo"}
+    nodes = [subprocess.Popen([sys.executable, str(SCRIPT), str(ddp_run[2]), str(out), "2"], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env={**env, "NODE_RANK": str(rank)})
+             for rank in (0, 1)]
+    for node in nodes:
+        _, err = node.communicate(timeout=300)
+        assert node.returncode == 0, err[-3000:]
+    return ranks(out)
+
+
+def test_two_nodes_hold_the_same_weights_after_each_step_and_train_as_one_node_of_two_devices(ddp_run, two_nodes):
+    node0, node1 = two_nodes
+    assert (node0["num_nodes"], node0["world_size"], node1["world_size"]) == (2, 2, 2)
+    assert len(node0["digests"]) == 3 and node0["digests"] == node1["digests"]  # after every step
+    assert len(set(node0["digests"])) == 3  # and every step moved them
+    one_node = ddp_run[0]
+    assert (one_node["num_nodes"], one_node["world_size"]) == (1, 2)
+    assert one_node["digests"] == ddp_run[1]["digests"] == node0["digests"]
+    for key, value in one_node["state"].items():
+        assert torch.equal(value, node0["state"][key]), key
+    assert torch.equal(node0["rates"], one_node["rates"]) and node0["total"] == one_node["total"] == 3
 
 
 def test_ddp_ranks_agree_after_training_and_batch_norm_is_synchronised(ddp_run):
