@@ -9,7 +9,7 @@ from wasr.cli import app
 from wasr.data.frames import Selection
 from wasr.data.synthetic import generate_scenes, generate_sequence
 from wasr.data.synthetic.writers import write_video
-from wasr.errors import InputError
+from wasr.errors import InputError, MissingPackage
 from wasr.imageio import write_image
 from wasr.inference.detector import Detector
 from wasr.inference.many import DetectorOptions, predict_many
@@ -128,3 +128,22 @@ def test_the_command_line_predicts_several_sources_into_a_tree(inputs, tmp_path)
     assert f"wrote 3 frames of 1 of 2 sources to {tmp_path / 'out'}" in result.stdout
     assert "failed: bad: " in result.stderr and "not a readable video" in result.stderr
     assert (tmp_path / "out" / "v0" / "detections.jsonl").is_file()
+
+
+def test_ray_without_ray_installed_is_refused_before_anything_is_written(inputs, tmp_path, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    with pytest.raises(MissingPackage, match=r"--ray needs Ray; install the ray extra: pip install 'wasr\[ray\]'"):
+        predict_many([inputs / "v0.mp4"], tmp_path / "out", OPTIONS, ray="local")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("device, wanted", [("cpu", {"num_cpus": 2, "num_gpus": 0}),
+                                            ("cuda", {"num_cpus": 2, "num_gpus": 1}),
+                                            ("cuda:1", {"num_cpus": 2, "num_gpus": 1})])
+def test_a_ray_worker_asks_for_its_threads_and_a_gpu_when_its_model_runs_on_cuda(device, wanted):
+    from wasr.inference.cluster import resources
+
+    assert resources(DetectorOptions("wasr_resnet18", device=device), 2) == wanted

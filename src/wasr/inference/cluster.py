@@ -20,12 +20,24 @@ from ..errors import InputError, MissingPackage
 from .many import DetectorOptions, ManyRun, Task, describe
 
 
+def require() -> None:
+    """Refuse ``--ray`` when Ray is not installed (checked without importing it: see :data:`LOOPBACK_ONLY`)."""
+    from importlib.util import find_spec
+
+    if find_spec("ray") is None:
+        raise MissingPackage("--ray needs Ray; install the ray extra: pip install 'wasr[ray]'")
+
+
 def _ray():
-    try:
-        import ray
-    except ImportError:
-        raise MissingPackage("--ray needs Ray; install the ray extra: pip install 'wasr[ray]'") from None
+    require()
+    import ray
+
     return ray
+
+
+def resources(options: DetectorOptions, threads: int) -> dict:
+    """What a worker asks of the cluster: its CPU threads, and one GPU when its model runs on CUDA."""
+    return {"num_cpus": threads, "num_gpus": 1 if options.device.startswith("cuda") else 0}
 
 
 class Worker:
@@ -90,8 +102,7 @@ def run_on_ray(tasks: list[Task], options: DetectorOptions, address: str, worker
     started = start(address, workers * threads)
     ray = _ray()
     try:
-        remote = ray.remote(Worker).options(num_cpus=threads, num_gpus=1 if options.device.startswith("cuda") else 0,
-                                            max_restarts=1, max_task_retries=1)
+        remote = ray.remote(Worker).options(**resources(options, threads), max_restarts=1, max_task_retries=1)
         pool = [remote.remote(options, threads) for _ in range(min(workers, len(tasks)) or 1)]
         try:
             ray.get([worker.ready.remote() for worker in pool])

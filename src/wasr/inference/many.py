@@ -176,8 +176,8 @@ class ManyRun:
             problems += [f"failed: {name}: {problem}" for problem in run.failed]
         left = self.total - len(self.runs) - len(self.failed)
         if self.interrupted or left:
-            problems.append(f"interrupted: {left} sources were not started; a rerun continues with the sources "
-                            "not done")
+            problems.append(f"interrupted: the run stopped before its end ({left} sources not started); a rerun "
+                            "continues with the sources not done")
             return lines, problems, 130
         return lines, problems, 1 if problems else 0
 
@@ -196,6 +196,10 @@ def predict_many(sources, out, detector: DetectorOptions, *, ray: str | None = N
 
     if workers < 1 or threads < 1:
         raise InputError(f"--workers {workers}, --worker-threads {threads}: both must be 1 or more")
+    if ray is not None:
+        from .cluster import require
+
+        require()
     started = time.perf_counter()
     tasks = plan(sources, out, get_config(detector.model),
                  lambda source, folder: PredictSpec.from_options(source, folder, **options), shard_frames)
