@@ -17,7 +17,7 @@ import time
 from dataclasses import replace
 
 from ..errors import InputError, MissingPackage
-from .many import DetectorOptions, ManyRun, Task, describe
+from .runs import describe
 
 
 def require() -> None:
@@ -35,15 +35,16 @@ def _ray():
     return ray
 
 
-def resources(options: DetectorOptions, threads: int) -> dict:
+def resources(options, threads: int) -> dict:
     """What a worker asks of the cluster: its CPU threads, and one GPU when its model runs on CUDA."""
     return {"num_cpus": threads, "num_gpus": 1 if options.device.startswith("cuda") else 0}
 
 
 class Worker:
-    """One Detector on ``threads`` CPU threads; :meth:`run` predicts a task's spec with it."""
+    """One Detector of ``options`` (:class:`~.many.DetectorOptions`) on ``threads`` CPU threads; :meth:`run`
+    predicts a task's spec with it."""
 
-    def __init__(self, options: DetectorOptions, threads: int):
+    def __init__(self, options, threads: int):
         import cv2
 
         cv2.setNumThreads(threads)
@@ -94,9 +95,10 @@ def start(address: str, cpus: int) -> bool:
     return True
 
 
-def run_on_ray(tasks: list[Task], options: DetectorOptions, address: str, workers: int, threads: int,
-               result: ManyRun, report) -> None:
-    """Run ``tasks`` on ``workers`` actors of the cluster at ``address``; ``report(task, seconds, run=, error=)``."""
+def run_on_ray(tasks: list, options, address: str, workers: int, threads: int, result, report) -> None:
+    """Run ``tasks`` (:class:`~.many.Task`) on ``workers`` actors of the cluster at ``address`` with the
+    Detector of ``options``; ``result.ready`` set when they hold it, ``report(task, seconds, run=, error=)``
+    after each task."""
     if options.backend == "auto":  # one choice for every worker, so that they write the same outputs
         options = replace(options, backend=options.open().backend)
     started = start(address, workers * threads)

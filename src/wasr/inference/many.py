@@ -31,7 +31,7 @@ from ..data.frames import ImageFiles, Selection, source_kind
 from ..data.rosbag import is_bag
 from ..errors import InputError
 from ..outputs import write_sources
-from .runs import PredictRun
+from .runs import PredictRun, describe
 from .spec import PredictSpec
 
 
@@ -119,11 +119,6 @@ def plan(sources, out, card, make_spec: Callable[[str, Path], PredictSpec],
         task = Task(name, make_spec(source, out / name))
         tasks.extend(shards(task, shard_frames, card) if shard_frames else [task])
     return tasks
-
-
-def describe(error: BaseException) -> str:
-    """A task's error in a line: a user error's message, any other with its type."""
-    return str(error) if isinstance(error, (InputError, OSError)) else f"{type(error).__name__}: {error}"
 
 
 @dataclass

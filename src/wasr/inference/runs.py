@@ -66,6 +66,14 @@ class PredictRun:
         return lines, problems, 1 if self.failed else 0
 
 
+def describe(error: BaseException) -> str:
+    """A run's error in a line (how a run of several names a source's failure): a user error's message, any
+    other with its type."""
+    from ..errors import InputError
+
+    return str(error) if isinstance(error, (InputError, OSError)) else f"{type(error).__name__}: {error}"
+
+
 _IMPORTED = time.perf_counter()
 
 
