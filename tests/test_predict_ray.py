@@ -41,3 +41,31 @@ def test_on_ray_the_tree_is_the_one_process_run_s_and_a_failing_source_is_named(
     assert [(done, total) for done, total, _ in seen] == [(k, 6) for k in range(1, 7)]
     assert seen[-1][2] == pytest.approx(on_ray.frames_per_s, rel=0.5) and seen[-1][2] > 0
     assert local_ray.is_initialized()  # a Ray the run did not start is left running
+
+
+def test_a_killed_worker_is_restarted_and_its_source_redone_whole(local_ray, tmp_path):
+    """The worker is killed (SIGKILL) while it writes the video: Ray restarts it, the task runs again, and the
+    video's folder is what one run in this process writes."""
+    import threading
+    import time
+
+    from wasr.data.synthetic import generate_sequence
+    from wasr.data.synthetic.writers import write_video
+
+    video = write_video(generate_sequence(5, 12, (96, 72)), tmp_path / "long.mp4", fps=5.0)
+    here = predict_many([video], tmp_path / "here", OPTIONS)
+    done = {}
+    driver = threading.Thread(target=lambda: done.setdefault("run", predict_many([video], tmp_path / "ray", OPTIONS,
+                                                                               ray="local", workers=1)))
+    driver.start()
+    staged = tmp_path / "ray" / "long"
+    deadline = time.monotonic() + 120
+    while not list(staged.glob(".detections.tmp-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    pid = int(next(staged.glob(".detections.tmp-*")).name.split("tmp-")[1].split(".")[0])
+    assert psutil.Process(pid).cmdline()[0].startswith("ray::Worker")
+    psutil.Process(pid).kill()
+    driver.join(timeout=240)
+    run = done["run"]
+    assert not run.failed and run.runs["long"].written == 12
+    assert tree_files(tmp_path / "ray") == tree_files(tmp_path / "here") and here.written == 12
