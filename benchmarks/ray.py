@@ -14,14 +14,17 @@ The two trees are checked to be identical (masks, detections, manifests).
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from wasr.data.synthetic import generate_sequence
-from wasr.data.synthetic.writers import write_video
-from wasr.inference.many import DetectorOptions, predict_many
-from wasr.outputs import LOCK
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]  # not this ray.py
+
+from wasr.data.synthetic import generate_sequence  # noqa: E402
+from wasr.data.synthetic.writers import write_video  # noqa: E402
+from wasr.inference.many import DetectorOptions, predict_many  # noqa: E402
+from wasr.outputs import LOCK  # noqa: E402
 
 OPTIONS = DetectorOptions("wasr_resnet18", None, "torch", "cpu", (128, 96))
 
