@@ -11,6 +11,9 @@ is refused instead of interleaving its files).  With the manifest:
 - ``overwrite`` removes only the files the manifest lists; a folder that holds anything
   else (a file no wasr command wrote, or another command's output) is refused, listing
   those entries, and nothing is deleted;
+- a link (to a file or a folder) anywhere below the folder is never written or deleted through:
+  it is a foreign entry, refused (resumed runs included) unless ``overwrite``, which removes the link
+  itself, never what it points to;
 - a run that fails before writing any file leaves no folder it created behind.
 """
 
@@ -59,13 +62,37 @@ class OutputFolder:
         self.resumed = self.finished = False
         self.complete = True
         self._lock = None
+        self._listed: set[str] = set()
 
     # -- the folder's state ------------------------------------------------------------------
+    def _entries(self) -> tuple[list[str], list[str]]:
+        """(files, links) under the folder, relative and sorted: every regular file but its own manifest, lock
+        and temporaries, and every link (to a file or a folder, or dangling), walked without following one."""
+        files, links = [], []
+        for folder, subfolders, names in os.walk(self.root):
+            at = Path(folder)
+            for name in [*subfolders, *names]:
+                path = at / name
+                if path.is_symlink():
+                    links.append(path.relative_to(self.root).as_posix())
+                elif name in names and (at != self.root or name not in (MANIFEST, LOCK)) and ".tmp-" not in name:
+                    files.append(path.relative_to(self.root).as_posix())
+        return sorted(files), sorted(links)
+
     def _files(self) -> list[str]:
-        """Every file under the folder but its own manifest and lock and temporaries, relative and sorted."""
-        own = {self.root / MANIFEST, self.root / LOCK}
-        return sorted(p.relative_to(self.root).as_posix() for p in self.root.rglob("*")
-                      if p.is_file() and p not in own and ".tmp-" not in p.name)
+        return self._entries()[0]
+
+    def owns(self, path) -> bool:
+        """Did the run this one replaces or resumes list ``path`` (a regular file, no link on its way, inside the
+        folder) in the manifest?  Only such a file may be deleted."""
+        path = Path(path)
+        try:
+            name = path.relative_to(self.root).as_posix()
+        except ValueError:
+            return False
+        real = Path(os.path.realpath(path))
+        return (name in self._listed and not path.is_symlink() and path.is_file()
+                and real == Path(os.path.realpath(self.root), name))
 
     def _manifest(self) -> dict | None:
         path = self.root / MANIFEST
@@ -99,11 +126,15 @@ class OutputFolder:
         handle.flush()
         self._lock = handle
 
-    def _plan(self, previous: dict | None, files: list[str]) -> list[str]:
+    def _plan(self, previous: dict | None, files: list[str], links: list[str]) -> list[str]:
         """The files to remove before writing; an :class:`InputError` when the folder cannot be written as asked."""
         def refuse(reason: str):
             raise InputError(f"{self.root}: {reason}")
 
+        if links and not self.overwrite:
+            refuse(f"holds links ({_listing(links)}); wasr never writes or deletes through a link, nothing was "
+                   "changed: give --overwrite to remove the links (never what they point to), or remove them, or "
+                   "choose another --out")
         if not files:
             return []
         if previous is None:
@@ -139,9 +170,16 @@ class OutputFolder:
         self.root.mkdir(parents=True, exist_ok=True)
         self._take_lock()
         try:
+            files, links = self._entries()
+            previous = self._manifest()
+            self._listed = set(previous["files"]) if previous else set()
+            removed = self._plan(previous, files, links)
+            for name in links:
+                (self.root / name).unlink()  # the link, never what it points to
             remove_stale_temporaries(self.root)
-            for name in self._plan(self._manifest(), self._files()):
-                (self.root / name).unlink(missing_ok=True)
+            for name in removed:
+                if self.owns(self.root / name):
+                    (self.root / name).unlink()
             self._prune()
             self._write_manifest(self._files() if self.resumed else [], complete=False)
         except BaseException:

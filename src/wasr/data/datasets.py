@@ -27,6 +27,7 @@ from ..imageio import ImageError, read_image, read_mask
 from ..masks import require_size
 from ..errors import InputError
 from ..files import inside
+from .frames import walk_images
 from .mods import ModsLayout
 from ..palettes import PROTOCOL_CLASSES
 
@@ -287,7 +288,7 @@ class ImageFolder:
         self.image_dir = Path(image_dir)
         if not self.image_dir.is_dir():
             raise DatasetError(f"{self.image_dir}: image folder not found")
-        self.files = sorted(p.relative_to(self.image_dir) for p in self.image_dir.rglob("*")
+        self.files = sorted(p.relative_to(self.image_dir) for p in walk_images(self.image_dir)
                             if p.suffix.lower() in self.SUFFIXES)
         if not self.files:
             raise DatasetError(f"{self.image_dir}: no images in this folder tree")

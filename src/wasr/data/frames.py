@@ -15,6 +15,7 @@ starts afresh.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import glob as globbing
 import math
 import os
@@ -36,6 +37,7 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 _CAMERA = re.compile(r"(\d+)|/dev/video(\d+)")
+MAX_DEPTH = 64  #: the most folders below a source folder that a walk goes
 
 
 @dataclass(frozen=True)
@@ -316,12 +318,36 @@ class _Skipped:
             folder = folder.parent
 
 
-def _walk(root: Path, skipped: _Skipped) -> list[Path]:
-    """The images under ``root`` but those in skipped folders, sorted by folder, then name."""
-    files = []
+def _real(folder) -> tuple[int, int]:
+    info = os.stat(folder)
+    return info.st_dev, info.st_ino
+
+
+def walk_images(root, skip=None) -> list[Path]:
+    """The images under the folder ``root``, sorted by folder, then name; a folder for which ``skip(folder)`` is
+    true is left out with what is under it.
+
+    Links to folders are followed, but each real folder is walked once, at the first path that reaches it
+    (a folder's subfolders before theirs, real ones before links, in name order): a link back up (to ``.`` or a
+    parent) or a second path to a folder adds no frame.  A tree more than :data:`MAX_DEPTH` folders deep is an InputError."""
+    root = Path(root)
+    files, seen = [], {_real(root)}
     for folder, subfolders, names in os.walk(root, followlinks=True):
-        subfolders[:] = [d for d in subfolders if not skipped.folder(Path(folder, d))]
-        files += [p for p in (Path(folder, n) for n in names) if _is_image(p)]
+        at = Path(folder)
+        if len(at.relative_to(root).parts) >= MAX_DEPTH and subfolders:
+            raise InputError(f"{root}: folders more than {MAX_DEPTH} deep ({at}/{subfolders[0]}); give a "
+                             "shallower folder")
+        kept = []
+        for name in sorted(subfolders, key=lambda d: ((at / d).is_symlink(), d)):
+            try:
+                real = _real(at / name)
+            except OSError:  # gone, or not readable: os.walk would skip it too
+                continue
+            if real not in seen and not (skip and skip(at / name)):
+                seen.add(real)
+                kept.append(name)
+        subfolders[:] = kept
+        files += [p for p in (at / n for n in names) if _is_image(p)]
     return sorted(files, key=lambda p: (p.parent, p.name))
 
 
@@ -330,6 +356,30 @@ def _glob_base(pattern: str) -> Path:
     parts = Path(pattern).parts
     fixed = parts[:next((i for i, p in enumerate(parts) if globbing.has_magic(p)), len(parts))]
     return Path(*fixed) if fixed else Path(".")
+
+
+def _matches(parts: tuple[str, ...], pattern: tuple[str, ...]) -> bool:
+    """Does a path (its ``parts``) match a glob's ``pattern`` parts, ``**`` standing for any folders, as
+    :func:`glob.glob` matches (a wildcard never matches a hidden name)?"""
+    if not pattern:
+        return not parts
+    if pattern[0] == "**":
+        return _matches(parts, pattern[1:]) or bool(parts) and not parts[0].startswith(".") and _matches(
+            parts[1:], pattern)
+    return bool(parts) and (not parts[0].startswith(".") or pattern[0].startswith(".")) and fnmatch.fnmatchcase(
+        parts[0], pattern[0]) and _matches(parts[1:], pattern[1:])
+
+
+def _glob(pattern: str, skipped: _Skipped) -> list[Path]:
+    """The images a glob pattern matches, but those in skipped folders; a recursive one (``**``) walks its
+    base as :func:`walk_images` does (each real folder once), so that links cannot make it loop."""
+    if "**" not in pattern:
+        return sorted(Path(p) for p in globbing.glob(pattern)
+                      if Path(p).suffix.lower() in IMAGE_SUFFIXES and not skipped.file(Path(p)))
+    base = _glob_base(pattern)
+    rest = Path(pattern).parts[len(base.parts):]
+    found = walk_images(base, skipped.folder) if base.is_dir() else []
+    return sorted(p for p in found if _matches(p.relative_to(base).parts, rest))
 
 
 class ImageFiles:
@@ -350,16 +400,14 @@ class ImageFiles:
         self.selection = Selection(stride, max_frames)
         path = Path(source)
         if path.is_dir():
-            files = _walk(path, _Skipped(path, exclude))  # a folder: a sequence
+            files = walk_images(path, _Skipped(path, exclude).folder)  # a folder: a sequence
             if not files:
                 raise InputError(f"{path}: no images ({', '.join(IMAGE_SUFFIXES)}) in this folder or below it")
             self.root = path
         elif path.is_file():
             self.root, files = path.parent, [path]
         else:
-            skipped = _Skipped(_glob_base(str(source)), exclude)
-            files = sorted(Path(p) for p in globbing.glob(str(source), recursive=True)
-                           if Path(p).suffix.lower() in IMAGE_SUFFIXES and not skipped.file(Path(p)))
+            files = _glob(str(source), _Skipped(_glob_base(str(source)), exclude))
             if not files:
                 raise FileNotFoundError(f"{source}: no such image, folder or matching files")
             self.root = Path(os.path.commonpath([str(f.parent) for f in files]))

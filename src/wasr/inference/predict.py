@@ -40,11 +40,11 @@ def predict(detector, spec: PredictSpec, progress=None, source=None) -> PredictR
     settings = run_settings(detector, source.origin, **source.settings,
                             **({"sinks": list(spec.sinks)} if spec.sinks else {}),
                             **({"edge_tolerance": spec.edge_tolerance} if spec.edge_tolerance else {}))
-    target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name, source.fps,
-                    spec.edge_tolerance)
     try:
         with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
                 spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:
+            target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name,
+                            source.fps, spec.edge_tolerance, folder)
             sinks = open_sinks([*source.outputs, *spec.sinks], target)
             if source.resume == "whole" and folder.finished and all(sink.done(None) for sink in sinks):
                 return PredictRun(skipped=source.total or 0)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..data.frames import IMAGE_SUFFIXES
+from ..data.frames import IMAGE_SUFFIXES, walk_images
 from ..data.synthetic import generate_scenes
 from ..errors import InputError, MissingPackage
 from ..files import sha256, write_bytes_atomic
@@ -80,7 +80,7 @@ def calibration_frames(folder, imu_dir=None, count: int = CALIBRATION_FRAMES, im
     if imu and imu_dir is None:
         raise InputError(f"{folder}: a model with IMU input is calibrated on frames with their horizon masks: "
                          "give --imu-dir (masks named as the frames)")
-    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith("."))
+    files = walk_images(folder)
     if not files:
         raise InputError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)}) to calibrate on")
     frames = []

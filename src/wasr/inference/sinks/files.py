@@ -57,12 +57,12 @@ class FrameFiles(Sink):
         write_image(path, self.render(frame, detection))
 
     def commit(self) -> None:
-        """A staged run's pictures replace the earlier run's of the same source, all of them."""
+        """A staged run's pictures replace the earlier run's of the same source, all of those its manifest lists."""
         if not self.target.staged:
             return
         folder = self.target.out / self.folder / self.target.name
         for earlier in folder.glob(f"*{self.suffix}") if folder.is_dir() else []:
-            if not earlier.name.startswith("."):
+            if self.target.folder.owns(earlier):
                 earlier.unlink()
         for path in self._staged:
             os.replace(self.target.temporary(path), path)
