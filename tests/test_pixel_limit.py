@@ -14,7 +14,7 @@ import pytest
 import wasr
 from wasr import imageio
 from wasr.data.frames import open_frames
-from wasr.image_header import header_size
+from wasr.image_header import HeaderError, header_size
 from wasr.imageio import ImageError, read_image, read_mask, write_image
 
 # (suffix, OpenCV write parameters, channels, float): every format the header reader knows that OpenCV writes
@@ -54,10 +54,14 @@ def test_headers_written_by_pillow_are_read_too():
         assert header_size(buffer.getvalue()) == (91, 45), kind
 
 
-def test_what_has_no_readable_header_gives_no_size():
-    png = cv2.imencode(".png", np.zeros((5, 7), np.uint8))[1].tobytes()
-    for data in (b"", b"not an image at all", png[:20], b"\xff\xd8\xff\xd9", b"P6\n", b"II*\x00\xff\xff\xff\xff"):
+def test_what_is_no_known_format_gives_no_size_and_a_header_that_states_none_is_an_error():
+    for data in (b"", b"not an image at all", b"\x89PN"):
         assert header_size(data) is None, data
+    png = cv2.imencode(".png", np.zeros((5, 7), np.uint8))[1].tobytes()
+    for data, kind in ((png[:20], "PNG"), (b"\xff\xd8\xff\xd9", "JPEG"), (b"P6\n", "PNM"),
+                       (b"II*\x00\xff\xff\xff\xff", "TIFF"), (b"GIF89a\x00\x00\x05\x00", "GIF")):
+        with pytest.raises(HeaderError, match=f"its {kind} header states no image size"):
+            header_size(data)
 
 
 def one_colour_png(path: Path, width: int, height: int) -> Path:
@@ -132,3 +136,14 @@ def test_predict_refuses_a_huge_frame_in_little_memory_and_max_pixels_raises_the
     result, baseline = predict(tmp_path, frames, "--max-pixels", "12288")
     assert result.returncode == 0, result.stderr[-2000:]
     assert peak < baseline + 100, (peak, baseline)  # decoding it takes 300 MB, converting it as much again
+
+
+def test_an_openexr_header_gives_its_data_window():
+    def attribute(name, kind, value):
+        return name + b"\x00" + kind + b"\x00" + struct.pack("<i", len(value)) + value
+
+    header = (b"\x76\x2f\x31\x01" + struct.pack("<i", 2) + attribute(b"compression", b"compression", b"\x00")
+              + attribute(b"dataWindow", b"box2i", struct.pack("<iiii", 10, 20, 10 + 639, 20 + 479)) + b"\x00")
+    assert header_size(header) == (640, 480)
+    with pytest.raises(HeaderError, match="its OpenEXR header"):
+        header_size(header[:40])

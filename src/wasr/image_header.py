@@ -1,8 +1,10 @@
 """The width and height of an encoded image, read from its header before any pixel is decoded.
 
-Covers what OpenCV decodes whose header states the size: PNG, JPEG, BMP, TIFF (and BigTIFF),
-WebP, GIF, PNM/PAM/PFM, Sun raster, JPEG 2000 (JP2 and codestream), Radiance HDR and AVIF.
-:func:`header_size` returns None for anything else (OpenEXR, or a header it cannot follow).
+Covers what OpenCV decodes, each format's header read as its decoder reads it: PNG, JPEG, BMP,
+TIFF (and BigTIFF), WebP, GIF, PNM/PAM/PFM, Sun raster, JPEG 2000 (JP2 and codestream), Radiance
+HDR, AVIF and OpenEXR.  :func:`header_size` returns None for data in none of these formats, and
+raises :class:`HeaderError` for a header of one of them that it cannot follow (cut short or
+garbled), so that a caller refuses what it cannot size instead of decoding it.
 """
 
 from __future__ import annotations
@@ -32,23 +34,22 @@ _JPEG_SOF = {*range(0xC0, 0xD0)} - {0xC4, 0xC8, 0xCC}  # start-of-frame markers 
 
 
 def _jpeg(b):
-    i = 2
-    while i + 9 <= len(b):
-        if b[i] != 0xFF:
-            return None
-        marker = b[i + 1]
-        if marker == 0xFF:  # fill byte
+    """The first start-of-frame's size, finding each marker as libjpeg does: bytes other than 0xFF before a
+    marker are skipped (a decoder warns and goes on), then fill bytes; 0xFF 0x00 is no marker."""
+    b, i = bytes(b), 2
+    while True:
+        i = b.index(b"\xff", i)
+        while b[i] == 0xFF:
             i += 1
-        elif marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
-            i += 2
-        elif marker == 0xD9:  # the end, and no frame
-            return None
-        elif marker in _JPEG_SOF:
-            height, width = struct.unpack(">HH", b[i + 5:i + 9])
+        marker, i = b[i], i + 1
+        if marker == 0x00 or marker == 0x01 or 0xD0 <= marker <= 0xD8:  # no marker, or one without a length
+            continue
+        if marker in _JPEG_SOF:
+            height, width = struct.unpack(">HH", b[i + 3:i + 7])
             return width, height
-        else:
-            i += 2 + struct.unpack(">H", b[i + 2:i + 4])[0]
-    return None
+        if marker in (0xD9, 0xDA):  # the end, or a scan, before any frame: a decoder gives up too
+            return None
+        i += struct.unpack(">H", b[i:i + 2])[0]
 
 
 def _tiff(b):
@@ -122,34 +123,55 @@ def _avif(b):
     return max(sizes, key=lambda s: s[0] * s[1]) if sizes else None
 
 
-_FORMATS = (  # (test of the first bytes, reader)
-    (lambda b: b[:8] == b"\x89PNG\r\n\x1a\n", _png),
-    (lambda b: b[:3] == b"\xff\xd8\xff", _jpeg),
-    (lambda b: b[:2] == b"BM", _bmp),
-    (lambda b: b[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"), _tiff),
-    (lambda b: b[:4] == b"RIFF" and b[8:12] == b"WEBP", _webp),
-    (lambda b: b[:6] in (b"GIF87a", b"GIF89a"), _gif),
-    (lambda b: re.match(rb"P[1-7Ff]\s", b) is not None, _netpbm),
-    (lambda b: b[:4] == b"\x59\xa6\x6a\x95", _sun_raster),
-    (lambda b: b[:12] == b"\x00\x00\x00\x0cjP  \r\n\x87\n", _jp2),
-    (lambda b: b[:4] == b"\xff\x4f\xff\x51", _j2k),
-    (lambda b: b[:2] == b"#?", _radiance),
-    (lambda b: b[4:8] == b"ftyp" and b[8:12] in (b"avif", b"avis"), _avif),
+def _exr(b):  # the dataWindow attribute (box2i: xMin, yMin, xMax, yMax), in a header of name, type, size, value
+    i = 8
+    while b[i] != 0:
+        name_end = i + bytes(b[i:i + 256]).index(b"\x00")
+        type_end = name_end + 1 + bytes(b[name_end + 1:name_end + 257]).index(b"\x00")
+        size = struct.unpack("<i", b[type_end + 1:type_end + 5])[0]
+        if bytes(b[i:name_end]) == b"dataWindow" and size == 16:
+            x0, y0, x1, y1 = struct.unpack("<iiii", b[type_end + 5:type_end + 21])
+            return x1 - x0 + 1, y1 - y0 + 1
+        i = type_end + 5 + size
+    return None
+
+
+class HeaderError(ValueError):
+    """The header of a known image format that states no size that can be read."""
+
+
+_FORMATS = (  # (name, test of the first bytes, reader)
+    ("PNG", lambda b: b[:8] == b"\x89PNG\r\n\x1a\n", _png),
+    ("JPEG", lambda b: b[:2] == b"\xff\xd8", _jpeg),  # a decoder skips anything between SOI and a marker
+    ("BMP", lambda b: b[:2] == b"BM", _bmp),
+    ("TIFF", lambda b: b[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"), _tiff),
+    ("WebP", lambda b: b[:4] == b"RIFF" and b[8:12] == b"WEBP", _webp),
+    ("GIF", lambda b: b[:6] in (b"GIF87a", b"GIF89a"), _gif),
+    ("PNM", lambda b: re.match(rb"P[1-7Ff]\s", b) is not None, _netpbm),
+    ("Sun raster", lambda b: b[:4] == b"\x59\xa6\x6a\x95", _sun_raster),
+    ("JPEG 2000", lambda b: b[:12] == b"\x00\x00\x00\x0cjP  \r\n\x87\n", _jp2),
+    ("JPEG 2000 codestream", lambda b: b[:4] == b"\xff\x4f\xff\x51", _j2k),
+    ("Radiance HDR", lambda b: b[:2] == b"#?", _radiance),
+    ("AVIF", lambda b: b[4:8] == b"ftyp" and b[8:12] in (b"avif", b"avis"), _avif),
+    ("OpenEXR", lambda b: b[:4] == b"\x76\x2f\x31\x01", _exr),
 )
 
 
 def header_size(data) -> tuple[int, int] | None:
     """``(width, height)`` that the header of the encoded image ``data`` (bytes or a buffer) states.
 
-    None when the format is none of the module's, or its header cannot be followed.
+    None when the format is none of the module's; a :class:`HeaderError` naming the format when its
+    header states no size (cut short, garbled, or a size of 0 or less).
     """
     b = memoryview(data).cast("B")
     head = bytes(b[:16])
-    for test, reader in _FORMATS:
+    for name, test, reader in _FORMATS:
         if test(head):
             try:
                 size = reader(b)
             except (struct.error, IndexError, KeyError, ValueError):  # a header cut short or garbled
-                return None
-            return (int(size[0]), int(size[1])) if size else None
+                size = None
+            if not size or min(int(size[0]), int(size[1])) <= 0:
+                raise HeaderError(f"its {name} header states no image size (cut short or garbled)")
+            return int(size[0]), int(size[1])
     return None

@@ -2,8 +2,8 @@
 
 Reads refuse an image of more than :data:`MAX_PIXELS` pixels before decoding it: its size
 comes from the file's header (:mod:`wasr.image_header`: PNG, JPEG, BMP, TIFF, WebP, GIF, PNM,
-Sun raster, JPEG 2000, Radiance HDR, AVIF); a format without a header read there (OpenEXR) is
-decoded first, then checked.  Writes are atomic (:func:`wasr.files.write_bytes_atomic`): an
+Sun raster, JPEG 2000, Radiance HDR, AVIF, OpenEXR), read as the decoder reads it; data whose
+header states no size (another format, or a header cut short or garbled) is refused undecoded.  Writes are atomic (:func:`wasr.files.write_bytes_atomic`): an
 interrupted run never leaves a half-written image.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import InputError
 from .files import write_bytes_atomic
-from .image_header import header_size
+from .image_header import HeaderError, header_size
 
 #: The most pixels an image, mask or video frame may have (64 megapixels: 192 MB as RGB, and
 #: several times that while it is converted and resized).  Set it higher to read larger ones.
@@ -51,23 +51,30 @@ def check_pixels(width: int, height: int, source) -> None:
                          "--max-pixels, or wasr.imageio.MAX_PIXELS)")
 
 
-def read_raw(path, flags) -> np.ndarray:
-    """cv2.imdecode of a file with ``flags``, within :data:`MAX_PIXELS`; errors name the file."""
+def decode(data: np.ndarray, flags, source) -> np.ndarray:
+    """cv2.imdecode of encoded bytes with ``flags``, sized from their header first and refused undecoded when
+    it states no size or one over the limit (:func:`check_pixels`); errors name ``source``."""
     import cv2
 
+    try:
+        size = header_size(data)
+    except HeaderError as e:
+        raise ImageError(f"{source}: not a readable image ({e}); refused before decoding") from None
+    if size is None:
+        raise ImageError(f"{source}: not a readable image (empty, corrupt or an unsupported format)")
+    check_pixels(*size, source)
+    image = cv2.imdecode(data, flags)
+    if image is None:
+        raise ImageError(f"{source}: not a readable image (empty, corrupt or an unsupported format)")
+    return image
+
+
+def read_raw(path, flags) -> np.ndarray:
+    """:func:`decode` of a file with ``flags``; errors name the file."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: image not found")
-    data = np.fromfile(path, dtype=np.uint8)
-    size = header_size(data)
-    if size:
-        check_pixels(*size, path)
-    image = cv2.imdecode(data, flags) if data.size else None
-    if image is None:
-        raise ImageError(f"{path}: not a readable image (empty, corrupt or an unsupported format)")
-    if not size:
-        check_pixels(image.shape[1], image.shape[0], path)
-    return image
+    return decode(np.fromfile(path, dtype=np.uint8), flags, path)
 
 
 def read_image(path) -> np.ndarray:

@@ -32,8 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry.calibration import Calibration
-from ..image_header import header_size
-from ..imageio import check_pixels
+from ..imageio import check_pixels, decode
 
 _TIME = "int32 sec\nuint32 nanosec\n"
 _HEADER = "builtin_interfaces/Time stamp\nstring frame_id\n"
@@ -155,14 +154,7 @@ def compressed_array(msg, where: str) -> np.ndarray:
     form = str(msg.format).lower()
     if not any(kind in form for kind in ("jpeg", "jpg", "png")):
         raise InputError(f"{where}: compressed image format {msg.format!r} is not supported; use jpeg or png")
-    data = _bytes(msg.data)
-    size = header_size(data)
-    if size:
-        check_pixels(*size, where)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None:
-        raise InputError(f"{where}: the {msg.format} data is not a readable image (empty or corrupt)")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(decode(_bytes(msg.data), cv2.IMREAD_COLOR, f"{where} ({msg.format})"), cv2.COLOR_BGR2RGB)
 
 
 def image_message(pixels: np.ndarray, stamp_header: dict, encoding: str) -> dict:

@@ -1,0 +1,102 @@
+"""Crafted input: headers a decoder reads past (stray bytes between JPEG markers) are sized as the decoder
+sizes them and refused before a pixel is decoded, in files, bags, evaluated predictions and streams;
+a corrupt MCAP chunk is refused by its CRC, naming the chunk, topic and file."""
+
+import shutil
+import struct
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from wasr.cli import app
+from wasr.data import ros_messages as ros
+from wasr.data.rosbag import BagWriter
+from wasr.image_header import header_size
+
+LIGHT = ["--random-weights", "--model", "wasr_resnet18", "--size", "64x48", "--backend", "torch"]
+CASE = Path(__file__).parent / "data" / "toolkit_cases"
+
+
+def cli(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def crafted_jpeg(width=16000, height=16000) -> bytes:
+    """A real 8x8 JPEG whose frame header says ``width`` x ``height``, with stray bytes after its APP0 segment
+    (libjpeg skips them with a warning and decodes the frame at the size it says)."""
+    data = bytearray(cv2.imencode(".jpg", np.full((8, 8, 3), 128, np.uint8))[1].tobytes())
+    sof = data.index(b"\xff\xc0")
+    data[sof + 5:sof + 9] = struct.pack(">HH", height, width)
+    app0_end = 4 + struct.unpack(">H", data[4:6])[0]
+    return bytes(data[:app0_end]) + STRAY + bytes(data[app0_end:])
+
+
+STRAY = b"\x00\x13\x37\x00"
+
+
+@pytest.fixture
+def no_big_decode(monkeypatch):
+    """cv2.imdecode, failing the test when asked to decode a crafted frame."""
+    decode = cv2.imdecode
+
+    def guarded(data, flags):
+        assert STRAY not in np.asarray(data).tobytes()[:64], "a crafted frame was decoded"
+        return decode(data, flags)
+
+    monkeypatch.setattr(cv2, "imdecode", guarded)
+
+
+def test_the_crafted_header_is_read_as_libjpeg_reads_it():
+    data = crafted_jpeg(40, 24)
+    assert len(data) < 1000 and header_size(data) == (40, 24)
+    assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (24, 40, 3)  # what it decodes to
+
+
+def test_a_crafted_jpeg_over_the_limit_is_refused_before_decoding(tmp_path, no_big_decode):
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "big.jpg").write_bytes(crafted_jpeg())
+    result = cli("predict", tmp_path / "in" / "big.jpg", "--out", tmp_path / "out", *LIGHT)
+    assert f"{tmp_path / 'in' / 'big.jpg'}: 16000x16000 pixels (256 megapixels) is over the limit" in result.output, (
+        result.output)
+    assert result.exit_code != 0
+
+
+def test_a_header_that_states_no_size_is_refused_undecoded(tmp_path, no_big_decode):
+    from wasr.image_header import HeaderError
+
+    data = crafted_jpeg()
+    sof = data.index(b"\xff\xc0")
+    (tmp_path / "cut.jpg").write_bytes(data[:sof + 6])  # the frame header cut short
+    with pytest.raises(HeaderError, match="its JPEG header states no image size"):
+        header_size(data[:sof + 6])
+    result = cli("predict", tmp_path / "cut.jpg", "--out", tmp_path / "out", *LIGHT)
+    assert (f"{tmp_path / 'cut.jpg'}: not a readable image (its JPEG header states no image size (cut short or "
+            "garbled)); refused before decoding") in " ".join(result.output.split()), result.output
+
+
+def test_a_crafted_compressed_image_in_a_bag_is_refused_before_decoding(tmp_path, no_big_decode):
+    bag = tmp_path / "crafted.mcap"
+    good = ros.compressed_message(np.full((48, 64, 3), 90, np.uint8), ros.header(1_000, "cam"))
+    bad = {"header": ros.header(2_000, "cam"), "format": "jpeg", "data": crafted_jpeg()}
+    with BagWriter(bag) as writer:
+        for stamp, message in ((1_000, good), (2_000, bad)):
+            writer.write("/camera/compressed", ros.COMPRESSED, message, stamp)
+    result = cli("predict", bag, "--out", tmp_path / "out", *LIGHT, "--image-topic", "/camera/compressed")
+    assert result.exit_code == 1, result.output
+    assert (f"{bag}, topic /camera/compressed, message 1 (jpeg): 16000x16000 pixels (256 megapixels) is over the "
+            "limit") in " ".join(result.output.split())
+
+
+def test_a_crafted_prediction_is_refused_by_the_evaluator_before_decoding(tmp_path, no_big_decode):
+    dataset, predictions = tmp_path / "mods", tmp_path / "pred"
+    shutil.copytree(CASE / "mods", dataset)
+    shutil.copytree(CASE / "mods_predictions", predictions)
+    crafted = predictions / "synth01-00000000-00000005" / "00000000L.png"
+    crafted.write_bytes(crafted_jpeg())
+    result = CliRunner().invoke(app, ["evaluate", "--workers", "1", "--dataset", str(dataset), "--predictions",
+                                      str(predictions), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2, result.output
+    assert f"{crafted}: 16000x16000 pixels (256 megapixels) is over the limit" in " ".join(result.output.split())
