@@ -100,3 +100,73 @@ def test_a_crafted_prediction_is_refused_by_the_evaluator_before_decoding(tmp_pa
                                       str(predictions), "--out", str(tmp_path / "o")])
     assert result.exit_code == 2, result.output
     assert f"{crafted}: 16000x16000 pixels (256 megapixels) is over the limit" in " ".join(result.output.split())
+
+
+# -- 4. corrupt MCAP chunks ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def corrupt_bag(tmp_path_factory):
+    """The synthetic bag (images, CameraInfo and IMU in one zstd chunk), and a copy with 50 bytes of that chunk
+    flipped (it still decompresses: only its CRC tells)."""
+    root = tmp_path_factory.mktemp("bag")
+    assert cli("synth", "--layout", "rosbag", "--out", root, "--frames", 4, "--size", "64x48", "--seed", 4).exit_code == 0
+    good = root / "synthetic.mcap"
+    data = bytearray(good.read_bytes())
+    for k in range(50):
+        data[20000 + k] ^= 0x5A
+    bad = root / "corrupt.mcap"
+    bad.write_bytes(bytes(data))
+    return good, bad
+
+
+CHUNK = ("chunk 1 of 1 (at byte 70, topics /camera/camera_info, /camera/image_raw, /imu/data), messages logged "
+         "1700000000000000000 to 1700000000300000000 ns, fails its CRC check")
+
+
+def test_a_corrupt_chunk_of_images_is_refused_naming_the_chunk_and_topic(tmp_path, corrupt_bag):
+    good, bad = corrupt_bag
+    assert cli("predict", good, "--out", tmp_path / "good", *LIGHT, "--image-topic", "/camera/image_raw").exit_code == 0
+    result = cli("predict", bad, "--out", tmp_path / "out", *LIGHT, "--image-topic", "/camera/image_raw")
+    assert result.exit_code == 2, result.output
+    assert f"error: {bad}, topic /camera/image_raw: {CHUNK}" in " ".join(result.output.split())
+    assert not (tmp_path / "out" / "corrupt.wasr.mcap").exists()
+
+
+def test_a_corrupt_chunk_of_camera_info_or_imu_is_refused_before_any_frame(tmp_path, corrupt_bag):
+    from wasr.data.synthetic.writers import write_calibration
+
+    _, bad = corrupt_bag
+    imu = ["--model", "wasr_resnet18_imu", "--random-weights", "--size", "64x48", "--backend", "torch",
+           "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data"]
+    result = cli("predict", bad, "--out", tmp_path / "a", *imu, "--camera-info-topic", "/camera/camera_info")
+    assert result.exit_code == 2 and f"{bad}, topic /camera/camera_info: {CHUNK}" in " ".join(result.output.split())
+    calibration = write_calibration(tmp_path / "camera.yaml", np.array([[60.0, 0, 32], [0, 60, 24], [0, 0, 1]]),
+                                    (64, 48))
+    result = cli("predict", bad, "--out", tmp_path / "b", *imu, "--calib", calibration)
+    assert result.exit_code == 2 and f"{bad}, topic /imu/data: {CHUNK}" in " ".join(result.output.split())
+
+
+def test_a_corrupt_chunk_of_a_bag_without_chunk_indexes_is_refused_by_its_crc(tmp_path, corrupt_bag):
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    good, _ = corrupt_bag
+    unindexed = tmp_path / "unindexed.mcap"
+    with good.open("rb") as f, unindexed.open("wb") as out:  # the same messages, read through: no chunk index
+        writer, schemas, channels = Writer(out, index_types=IndexType.NONE, compression=CompressionType.NONE), {}, {}
+        writer.start(profile="ros2")
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id])
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    data = bytearray(unindexed.read_bytes())
+    for k in range(50):
+        data[len(data) // 2 + k] ^= 0x5A
+    unindexed.write_bytes(bytes(data))
+    result = cli("predict", unindexed, "--out", tmp_path / "out", *LIGHT, "--image-topic", "/camera/image_raw")
+    assert result.exit_code == 2, result.output
+    assert (f"error: {unindexed}, topic /camera/image_raw: a chunk, messages logged 1700000000000000000 to 1700000000300000000 ns, fails its "
+            "CRC check") in " ".join(result.output.split())

@@ -82,16 +82,46 @@ class Bag:
         self._mcap = suffix == ".mcap"
         self.topics, self.counts = self._index_mcap() if self._mcap else self._index_db3()
 
+    def _mcap_reader(self, f, decoders=()):
+        """An MCAP reader of the open file ``f`` that checks every chunk's CRC as it reads it, and the summary."""
+        from mcap.reader import NonSeekingReader, SeekingReader
+
+        reader = SeekingReader(f, validate_crcs=True, decoder_factories=decoders)
+        summary = reader.get_summary()
+        if summary is None or not summary.chunk_indexes:  # no index: read it through (mcap's own fallback checks no CRC)
+            f.seek(0)
+            reader = NonSeekingReader(f, validate_crcs=True, decoder_factories=decoders)
+        return reader, summary
+
+    def _corrupt(self, error, summary, topic: str | None = None) -> BagError:
+        """The BagError of a record that fails its CRC check (mcap's CRCValidationError): which chunk, its
+        messages' log times and topics, and the topic being read."""
+        record, reading = error.record, f", topic {topic}" if topic else ""
+        crc = f"fails its CRC check (stored {error.expected:#010x}, computed {error.actual:#010x})"
+        if not hasattr(record, "message_start_time"):
+            return BagError(f"{self.path}{reading}: the data section {crc}: the file is corrupt; nothing of it is used")
+        indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset) if summary else []
+        number, index = next(((n, c) for n, c in enumerate(indexes, start=1)
+                              if (c.message_start_time, c.message_end_time, c.uncompressed_size, c.compressed_size) ==
+                              (record.message_start_time, record.message_end_time, record.uncompressed_size,
+                               len(record.data))),
+                             (None, None))
+        where = (f"chunk {number} of {len(indexes)} (at byte {index.chunk_start_offset}, topics "
+                 f"{', '.join(sorted(summary.channels[c].topic for c in index.message_index_offsets))})"
+                 if index is not None else "a chunk")
+        return BagError(f"{self.path}{reading}: {where}, messages logged {record.message_start_time} to "
+                        f"{record.message_end_time} ns, {crc}: the bag is corrupt there; nothing of it is used "
+                        "(`mcap recover` keeps the chunks that pass)")
+
     def _index_mcap(self) -> tuple[dict, dict]:
         try:
-            from mcap.reader import make_reader
+            from mcap.stream_reader import CRCValidationError
         except ImportError:
             raise MissingPackage(f"{self.path}: reading MCAP bags needs mcap and mcap-ros2-support; {_EXTRA}") from None
-        topics, counts = {}, {}
+        topics, counts, summary = {}, {}, None
         try:
             with self.path.open("rb") as f:
-                reader = make_reader(f)
-                summary = reader.get_summary()
+                reader, summary = self._mcap_reader(f)
                 if summary is not None and summary.statistics is not None:
                     for cid, channel in summary.channels.items():
                         topics[channel.topic] = summary.schemas[channel.schema_id].name
@@ -100,6 +130,8 @@ class Bag:
                     for schema, channel, _ in reader.iter_messages():
                         topics[channel.topic] = schema.name if schema else ""
                         counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        except CRCValidationError as e:
+            raise self._corrupt(e, summary) from None
         except Exception as e:  # mcap raises its own errors, struct and value errors on a damaged file
             raise BagError(f"{self.path}: not a readable MCAP file ({type(e).__name__}: {e}); a bag whose recorder "
                            "was killed is cut short: `mcap recover` repairs it") from None
@@ -137,14 +169,16 @@ class Bag:
     def messages(self, topic: str) -> Iterator[tuple[int, object]]:
         """(log time in ns, decoded message) of ``topic``, in log-time order."""
         if self._mcap:
-            from mcap.reader import make_reader
+            from mcap.stream_reader import CRCValidationError
             from mcap_ros2.decoder import DecoderFactory
 
             with self.path.open("rb") as f:
-                reader = make_reader(f, decoder_factories=[DecoderFactory()])
+                reader, summary = self._mcap_reader(f, [DecoderFactory()])
                 try:
                     for _, _, message, decoded in reader.iter_decoded_messages(topics=[topic], log_time_order=True):
                         yield message.log_time, decoded
+                except CRCValidationError as e:
+                    raise self._corrupt(e, summary, topic) from None
                 except Exception as e:  # no ros2msg definition to decode with, a damaged chunk
                     raise BagError(f"{self.path}, topic {topic}: cannot be read ({type(e).__name__}: {e})") from None
             return
