@@ -28,8 +28,10 @@ def test_pattern(index: int, size=(96, 72)) -> np.ndarray:
 
 
 class MjpegServer:
-    def __init__(self, fps: float = 20.0, max_frames: int = 2000, lifetime_s: float = 120.0, size=(96, 72)):
-        self.fps, self.max_frames, self.size = fps, max_frames, size
+    def __init__(self, fps: float = 20.0, max_frames: int = 2000, lifetime_s: float = 120.0, size=(96, 72),
+                 size_of=None):
+        """``size_of(index)``: each frame's (width, height), for a stream whose size changes (else ``size``)."""
+        self.fps, self.max_frames, self.size_of = fps, max_frames, size_of or (lambda index: size)
         self.sent = 0
         self._stopped = threading.Event()
         server = self
@@ -48,7 +50,7 @@ class MjpegServer:
                 index = 0
                 try:
                     while index < server.max_frames and not server._stopped.is_set():
-                        jpeg = cv2.imencode(".jpg", test_pattern(index, server.size))[1].tobytes()
+                        jpeg = cv2.imencode(".jpg", test_pattern(index, server.size_of(index)))[1].tobytes()
                         self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: "
                                          f"{len(jpeg)}\r\n\r\n".encode() + jpeg + b"\r\n")
                         self.wfile.flush()

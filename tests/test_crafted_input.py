@@ -170,3 +170,29 @@ def test_a_corrupt_chunk_of_a_bag_without_chunk_indexes_is_refused_by_its_crc(tm
     assert result.exit_code == 2, result.output
     assert (f"error: {unindexed}, topic /camera/image_raw: a chunk, messages logged 1700000000000000000 to 1700000000300000000 ns, fails its "
             "CRC check") in " ".join(result.output.split())
+
+
+# -- 3. stream frames ---------------------------------------------------------------------------------------
+def stream_run(tmp_path, size_of, *extra):
+    from mjpeg_server import MjpegServer
+
+    with MjpegServer(fps=20.0, max_frames=8, size_of=size_of) as server:
+        result = cli("predict", server.url, "--out", tmp_path / "out", *LIGHT, "--max-frames", 6, *extra)
+    lines = (tmp_path / "out" / "detections.jsonl").read_text().splitlines()
+    return server.url, result, lines
+
+
+def test_a_stream_frame_of_another_size_is_refused_not_rescaled(tmp_path):
+    url, result, lines = stream_run(tmp_path, lambda i: (96, 72) if i < 3 else (128, 96))
+    assert result.exit_code == 1, result.output
+    assert (f"{url}, frame 3: 128x96 pixels, but the stream's frames were 96x72; a stream whose frame size changes "
+            "is not rescaled") in " ".join(result.output.split())
+    assert len(lines) == 3  # the frames before it are kept
+
+
+def test_a_stream_frame_over_the_limit_arriving_mid_stream_is_refused(tmp_path):
+    url, result, lines = stream_run(tmp_path, lambda i: (96, 72) if i < 2 else (200, 150), "--max-pixels", 10000)
+    assert result.exit_code == 1, result.output
+    assert (f"{url}, frame 2: 200x150 pixels (0.03 megapixels) is over the limit of 0.01 megapixels"
+            in " ".join(result.output.split()))
+    assert len(lines) == 2

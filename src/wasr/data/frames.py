@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import InputError
 from ..imageio import ImageError, check_pixels, read_image
 from ..outputs import MANIFEST
+from .streams import RefusedFrame, StreamReader
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -229,28 +230,57 @@ class Capture:
                 raise InputError(f"camera {self.source}: no such device ({device} does not exist)")
             self._capture = cv2.VideoCapture(int(re.sub(r"\D", "", self.source)))
             problem = f"camera {self.source} ({device}): cannot be opened (busy, or not a video capture device)"
-        elif self.kind == "stream":
-            self._capture = cv2.VideoCapture(self.source, cv2.CAP_FFMPEG, timeouts)
-            problem = f"{self.source}: the stream cannot be opened (no server, a wrong path, or not a video stream)"
+        elif self.kind == "stream":  # by PyAV, each frame sized as it comes (see wasr.data.streams)
+            self._capture = StreamReader(self.source, timeout_s)
+            if self._capture.size:
+                self._check_size(*self._capture.size)
+            self.fps, self._length = self._capture.fps, 0
+            return
         else:
             self._capture = (cv2.VideoCapture(self.source, cv2.CAP_FFMPEG, timeouts) if is_url(self.source)
                              else cv2.VideoCapture(self.source))
             problem = f"{self.source}: not a readable video (corrupt or an unsupported codec)"
         if not self._capture.isOpened():
             raise ImageError(problem)
-        try:  # the frame size, from the container, before any frame is decoded
-            check_pixels(int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-                         int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)), self.source)
-        except ImageError:
-            self._capture.release()
-            raise
+        self._check_size(int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                         int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         self.fps = self._capture.get(cv2.CAP_PROP_FPS) or None
         if self.live and self.fps is not None and not 0 < self.fps <= 1000:
             self.fps = None  # FFmpeg's guess for a stream without a rate
         self._length = 0 if self.live else max(int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
 
+    def _check_size(self, width: int, height: int) -> None:
+        """The frame size the source states, before any frame is decoded, within the pixel limit."""
+        try:
+            check_pixels(width, height, self.source)
+        except ImageError:
+            self.close()
+            raise
+
     def __len__(self) -> int:
         return self._length
+
+    def _frame(self, index: int, when: float | None, image: np.ndarray | None = None, read=None) -> Frame:
+        name = f"{index:05d}"
+        return Frame(name, index, when, image, self.name, self.live, read=read, path=f"{self.name}/{name}",
+                     where=f"{self.source}, frame {index}",
+                     record={"frame": name, "index": index, "time": when, "sequence": self.name})
+
+    def _stream_frames(self, reader: StreamReader) -> Iterator[Frame]:
+        """A stream's frames; one refused by its size (:class:`StreamReader`) is a failed frame, and the last."""
+        frames, kept = reader.frames(self.selection.keeps), 0
+        while self.selection.max_frames is None or kept < self.selection.max_frames:
+            try:
+                index, rgb = next(frames, (None, None))
+            except RefusedFrame as e:
+                yield self._frame(e.index, time.time(), read=lambda: _refuse(e.reason))
+                return
+            if index is None:
+                self.ended = True
+                return
+            if rgb is not None:
+                yield self._frame(index, time.time(), rgb)
+                kept += 1
 
     def __iter__(self) -> Iterator[Frame]:
         import cv2
@@ -258,6 +288,12 @@ class Capture:
         capture, self._capture = self._capture, None
         if capture is None:
             raise RuntimeError(f"{self.source}: a capture is read once")
+        if isinstance(capture, StreamReader):
+            try:
+                yield from self._stream_frames(capture)
+            finally:
+                capture.close()
+            return
         try:
             index = kept = 0
             while self.selection.max_frames is None or kept < self.selection.max_frames:
@@ -274,18 +310,22 @@ class Capture:
                 name = f"{index:05d}"
                 when = (time.time() if self.live else frame_time(name, self.frame_times) if self.frame_times
                         else index / self.fps if self.fps else None)
-                yield Frame(name, index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.name, self.live,
-                            path=f"{self.name}/{name}", where=f"{self.source}, frame {index}",
-                            record={"frame": name, "index": index, "time": when, "sequence": self.name})
+                yield self._frame(index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
                 index, kept = index + 1, kept + 1
         finally:
             capture.release()
 
     def close(self) -> None:
         """Release a capture that is not going to be read."""
-        if self._capture is not None:
+        if isinstance(self._capture, StreamReader):
+            self._capture.close()
+        elif self._capture is not None:
             self._capture.release()
-            self._capture = None
+        self._capture = None
+
+
+def _refuse(message: str):
+    raise ImageError(message)
 
 
 def _is_image(path: Path) -> bool:

@@ -45,7 +45,8 @@ class CaptureSource(FrameSource):
         if run.interrupted:
             return
         if not run.written:
-            raise ImageError(f"{self.capture.source}: no frame could be read")
+            raise ImageError(f"{self.capture.source}: no frame could be read" + (f": {run.failed[0]}" if run.failed
+                                                                                 else ""))
         if self.live and self.capture.ended:
             what = "camera" if self.capture.kind == "camera" else "stream"
             run.failed.append(f"{self.capture.source}: the {what} stopped delivering frames after {read} (closed, or "
