@@ -273,7 +273,7 @@ class Capture:
             try:
                 index, rgb = next(frames, (None, None))
             except RefusedFrame as e:
-                yield self._frame(e.index, time.time(), read=lambda: _refuse(e.reason))
+                yield self._frame(e.index, time.time(), read=lambda reason=e.reason: _refuse(reason))
                 return
             if index is None:
                 self.ended = True
