@@ -150,3 +150,17 @@ def test_a_training_image_folder_follows_folder_links_once(tmp_path, looped):
     write_image(tmp_path / "elsewhere" / "00003.jpg", gradient(96, 72))
     (looped / "cam2").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
     assert [f.as_posix() for f in ImageFolder(looped).files] == ["00001.jpg", "cam2/00003.jpg", "day/00002.jpg"]
+
+
+def test_a_lock_file_that_is_a_link_is_never_truncated(tmp_path, mine):
+    frames = tmp_path / "frames"
+    write_image(frames / "00001.jpg", gradient(96, 72))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".wasr.lock").symlink_to(mine / "00000.png")
+    before = contents(mine)
+    refused = cli("predict", frames, "--out", out, *LIGHT)
+    assert refused.exit_code == 2 and "holds links (.wasr.lock)" in refused.output, refused.output
+    assert contents(mine) == before
+    assert cli("predict", frames, "--out", out, *LIGHT, "--overwrite").exit_code == 0
+    assert contents(mine) == before and not (out / ".wasr.lock").is_symlink()

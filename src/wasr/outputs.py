@@ -36,6 +36,12 @@ def _listing(names: list[str]) -> str:
     return ", ".join(names[:_LISTED]) + more
 
 
+def _links_refused(root, links: list[str]) -> str:
+    return (f"{root}: holds links ({_listing(links)}); wasr never writes or deletes through a link, nothing was "
+            "changed: give --overwrite to remove the links (never what they point to), or remove them, or choose "
+            "another --out")
+
+
 def _changes(before: dict, after: dict) -> str:
     keys = sorted(set(before) | set(after))
     return "; ".join(f"{k}: {before.get(k)!r} -> {after.get(k)!r}" for k in keys if before.get(k) != after.get(k))
@@ -111,7 +117,12 @@ class OutputFolder:
     def _take_lock(self) -> None:
         import fcntl
 
-        handle = open(self.root / LOCK, "a+")
+        lock = self.root / LOCK
+        if lock.is_symlink():  # never locked (and truncated) through a link
+            if not self.overwrite:
+                raise InputError(_links_refused(self.root, [LOCK]))
+            lock.unlink()
+        handle = os.fdopen(os.open(lock, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW, 0o644), "a+")
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -132,9 +143,7 @@ class OutputFolder:
             raise InputError(f"{self.root}: {reason}")
 
         if links and not self.overwrite:
-            refuse(f"holds links ({_listing(links)}); wasr never writes or deletes through a link, nothing was "
-                   "changed: give --overwrite to remove the links (never what they point to), or remove them, or "
-                   "choose another --out")
+            raise InputError(_links_refused(self.root, links))
         if not files:
             return []
         if previous is None:
