@@ -374,9 +374,6 @@ def walk_images(root, skip=None) -> list[Path]:
     files, seen = [], {_real(root)}
     for folder, subfolders, names in os.walk(root, followlinks=True):
         at = Path(folder)
-        if len(at.relative_to(root).parts) >= MAX_DEPTH and subfolders:
-            raise InputError(f"{root}: folders more than {MAX_DEPTH} deep ({at}/{subfolders[0]}); give a "
-                             "shallower folder")
         kept = []
         for name in sorted(subfolders, key=lambda d: ((at / d).is_symlink(), d)):
             try:
@@ -386,6 +383,8 @@ def walk_images(root, skip=None) -> list[Path]:
             if real not in seen and not (skip and skip(at / name)):
                 seen.add(real)
                 kept.append(name)
+        if kept and len(at.relative_to(root).parts) >= MAX_DEPTH:
+            raise InputError(f"{root}: folders more than {MAX_DEPTH} deep ({at / kept[0]}); give a shallower folder")
         subfolders[:] = kept
         files += [p for p in (at / n for n in names) if _is_image(p)]
     return sorted(files, key=lambda p: (p.parent, p.name))
