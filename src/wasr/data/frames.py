@@ -15,6 +15,7 @@ starts afresh.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import glob as globbing
 import math
 import os
@@ -31,11 +32,13 @@ import numpy as np
 from ..errors import InputError
 from ..imageio import ImageError, check_pixels, read_image
 from ..outputs import MANIFEST
+from .streams import RefusedFrame, StreamReader
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 _CAMERA = re.compile(r"(\d+)|/dev/video(\d+)")
+MAX_DEPTH = 64  #: the most folders below a source folder that a walk goes
 
 
 @dataclass(frozen=True)
@@ -234,28 +237,57 @@ class Capture:
                 raise InputError(f"camera {self.source}: no such device ({device} does not exist)")
             self._capture = cv2.VideoCapture(int(re.sub(r"\D", "", self.source)))
             problem = f"camera {self.source} ({device}): cannot be opened (busy, or not a video capture device)"
-        elif self.kind == "stream":
-            self._capture = cv2.VideoCapture(self.source, cv2.CAP_FFMPEG, timeouts)
-            problem = f"{self.source}: the stream cannot be opened (no server, a wrong path, or not a video stream)"
+        elif self.kind == "stream":  # by PyAV, each frame sized as it comes (see wasr.data.streams)
+            self._capture = StreamReader(self.source, timeout_s)
+            if self._capture.size:
+                self._check_size(*self._capture.size)
+            self.fps, self._length = self._capture.fps, 0
+            return
         else:
             self._capture = (cv2.VideoCapture(self.source, cv2.CAP_FFMPEG, timeouts) if is_url(self.source)
                              else cv2.VideoCapture(self.source))
             problem = f"{self.source}: not a readable video (corrupt or an unsupported codec)"
         if not self._capture.isOpened():
             raise ImageError(problem)
-        try:  # the frame size, from the container, before any frame is decoded
-            check_pixels(int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-                         int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)), self.source)
-        except ImageError:
-            self._capture.release()
-            raise
+        self._check_size(int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                         int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         self.fps = self._capture.get(cv2.CAP_PROP_FPS) or None
         if self.live and self.fps is not None and not 0 < self.fps <= 1000:
             self.fps = None  # FFmpeg's guess for a stream without a rate
         self._length = 0 if self.live else max(int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
 
+    def _check_size(self, width: int, height: int) -> None:
+        """The frame size the source states, before any frame is decoded, within the pixel limit."""
+        try:
+            check_pixels(width, height, self.source)
+        except ImageError:
+            self.close()
+            raise
+
     def __len__(self) -> int:
         return self._length
+
+    def _frame(self, index: int, when: float | None, image: np.ndarray | None = None, read=None) -> Frame:
+        name = f"{index:05d}"
+        return Frame(name, index, when, image, self.name, self.live, read=read, path=f"{self.name}/{name}",
+                     where=f"{self.source}, frame {index}",
+                     record={"frame": name, "index": index, "time": when, "sequence": self.name})
+
+    def _stream_frames(self, reader: StreamReader) -> Iterator[Frame]:
+        """A stream's frames; one refused by its size (:class:`StreamReader`) is a failed frame, and the last."""
+        frames, kept = reader.frames(self.selection.keeps), 0
+        while self.selection.max_frames is None or kept < self.selection.max_frames:
+            try:
+                index, rgb = next(frames, (None, None))
+            except RefusedFrame as e:
+                yield self._frame(e.index, time.time(), read=lambda reason=e.reason: _refuse(reason))
+                return
+            if index is None:
+                self.ended = True
+                return
+            if rgb is not None:
+                yield self._frame(index, time.time(), rgb)
+                kept += 1
 
     def __iter__(self) -> Iterator[Frame]:
         import cv2
@@ -263,6 +295,12 @@ class Capture:
         capture, self._capture = self._capture, None
         if capture is None:
             raise RuntimeError(f"{self.source}: a capture is read once")
+        if isinstance(capture, StreamReader):
+            try:
+                yield from self._stream_frames(capture)
+            finally:
+                capture.close()
+            return
         try:
             index = kept = 0
             while self.selection.max_frames is None or kept < self.selection.max_frames:
@@ -279,18 +317,22 @@ class Capture:
                 name = f"{index:05d}"
                 when = (time.time() if self.live else frame_time(name, self.frame_times) if self.frame_times
                         else index / self.fps if self.fps else None)
-                yield Frame(name, index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.name, self.live,
-                            path=f"{self.name}/{name}", where=f"{self.source}, frame {index}",
-                            record={"frame": name, "index": index, "time": when, "sequence": self.name})
+                yield self._frame(index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
                 index, kept = index + 1, kept + 1
         finally:
             capture.release()
 
     def close(self) -> None:
         """Release a capture that is not going to be read."""
-        if self._capture is not None:
+        if isinstance(self._capture, StreamReader):
+            self._capture.close()
+        elif self._capture is not None:
             self._capture.release()
-            self._capture = None
+        self._capture = None
+
+
+def _refuse(message: str):
+    raise ImageError(message)
 
 
 def _is_image(path: Path) -> bool:
@@ -323,12 +365,35 @@ class _Skipped:
             folder = folder.parent
 
 
-def _walk(root: Path, skipped: _Skipped) -> list[Path]:
-    """The images under ``root`` but those in skipped folders, sorted by folder, then name."""
-    files = []
+def _real(folder) -> tuple[int, int]:
+    info = os.stat(folder)
+    return info.st_dev, info.st_ino
+
+
+def walk_images(root, skip=None) -> list[Path]:
+    """The images under the folder ``root``, sorted by folder, then name; a folder for which ``skip(folder)`` is
+    true is left out with what is under it.
+
+    Links to folders are followed, but each real folder is walked once, at the first path that reaches it
+    (a folder's subfolders before theirs, real ones before links, in name order): a link back up (to ``.`` or a
+    parent) or a second path to a folder adds no frame.  A tree more than :data:`MAX_DEPTH` folders deep is an InputError."""
+    root = Path(root)
+    files, seen = [], {_real(root)}
     for folder, subfolders, names in os.walk(root, followlinks=True):
-        subfolders[:] = [d for d in subfolders if not skipped.folder(Path(folder, d))]
-        files += [p for p in (Path(folder, n) for n in names) if _is_image(p)]
+        at = Path(folder)
+        kept = []
+        for name in sorted(subfolders, key=lambda d: ((at / d).is_symlink(), d)):
+            try:
+                real = _real(at / name)
+            except OSError:  # gone, or not readable: os.walk would skip it too
+                continue
+            if real not in seen and not (skip and skip(at / name)):
+                seen.add(real)
+                kept.append(name)
+        if kept and len(at.relative_to(root).parts) >= MAX_DEPTH:
+            raise InputError(f"{root}: folders more than {MAX_DEPTH} deep ({at / kept[0]}); give a shallower folder")
+        subfolders[:] = kept
+        files += [p for p in (at / n for n in names) if _is_image(p)]
     return sorted(files, key=lambda p: (p.parent, p.name))
 
 
@@ -337,6 +402,30 @@ def _glob_base(pattern: str) -> Path:
     parts = Path(pattern).parts
     fixed = parts[:next((i for i, p in enumerate(parts) if globbing.has_magic(p)), len(parts))]
     return Path(*fixed) if fixed else Path(".")
+
+
+def _matches(parts: tuple[str, ...], pattern: tuple[str, ...]) -> bool:
+    """Does a path (its ``parts``) match a glob's ``pattern`` parts, ``**`` standing for any folders, as
+    :func:`glob.glob` matches (a wildcard never matches a hidden name)?"""
+    if not pattern:
+        return not parts
+    if pattern[0] == "**":
+        return _matches(parts, pattern[1:]) or bool(parts) and not parts[0].startswith(".") and _matches(
+            parts[1:], pattern)
+    return bool(parts) and (not parts[0].startswith(".") or pattern[0].startswith(".")) and fnmatch.fnmatchcase(
+        parts[0], pattern[0]) and _matches(parts[1:], pattern[1:])
+
+
+def _glob(pattern: str, skipped: _Skipped) -> list[Path]:
+    """The images a glob pattern matches, but those in skipped folders; a recursive one (``**``) walks its
+    base as :func:`walk_images` does (each real folder once), so that links cannot make it loop."""
+    if "**" not in pattern:
+        return sorted(Path(p) for p in globbing.glob(pattern)
+                      if Path(p).suffix.lower() in IMAGE_SUFFIXES and not skipped.file(Path(p)))
+    base = _glob_base(pattern)
+    rest = Path(pattern).parts[len(base.parts):]
+    found = walk_images(base, skipped.folder) if base.is_dir() else []
+    return sorted(p for p in found if _matches(p.relative_to(base).parts, rest))
 
 
 class ImageFiles:
@@ -357,16 +446,14 @@ class ImageFiles:
         self.selection = Selection(stride, max_frames, first)
         path = Path(source)
         if path.is_dir():
-            files = _walk(path, _Skipped(path, exclude))  # a folder: a sequence
+            files = walk_images(path, _Skipped(path, exclude).folder)  # a folder: a sequence
             if not files:
                 raise InputError(f"{path}: no images ({', '.join(IMAGE_SUFFIXES)}) in this folder or below it")
             self.root = path
         elif path.is_file():
             self.root, files = path.parent, [path]
         else:
-            skipped = _Skipped(_glob_base(str(source)), exclude)
-            files = sorted(Path(p) for p in globbing.glob(str(source), recursive=True)
-                           if Path(p).suffix.lower() in IMAGE_SUFFIXES and not skipped.file(Path(p)))
+            files = _glob(str(source), _Skipped(_glob_base(str(source)), exclude))
             if not files:
                 raise FileNotFoundError(f"{source}: no such image, folder or matching files")
             self.root = Path(os.path.commonpath([str(f.parent) for f in files]))
