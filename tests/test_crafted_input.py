@@ -118,8 +118,14 @@ def corrupt_bag(tmp_path_factory):
     return good, bad
 
 
-CHUNK = ("chunk 1 of 1 (at byte 70, topics /camera/camera_info, /camera/image_raw, /imu/data), messages logged "
-         "1700000000000000000 to 1700000000300000000 ns, fails its CRC check")
+def chunk_named(bag) -> str:
+    """How the refusal names the bag's one chunk (its offset: after the file's header, as its index says)."""
+    from mcap.reader import make_reader
+
+    with open(bag, "rb") as f:
+        offset = make_reader(f).get_summary().chunk_indexes[0].chunk_start_offset
+    return (f"chunk 1 of 1 (at byte {offset}, topics /camera/camera_info, /camera/image_raw, /imu/data), messages "
+            "logged 1700000000000000000 to 1700000000300000000 ns, fails its CRC check")
 
 
 def test_a_corrupt_chunk_of_images_is_refused_naming_the_chunk_and_topic(tmp_path, corrupt_bag):
@@ -127,22 +133,23 @@ def test_a_corrupt_chunk_of_images_is_refused_naming_the_chunk_and_topic(tmp_pat
     assert cli("predict", good, "--out", tmp_path / "good", *LIGHT, "--image-topic", "/camera/image_raw").exit_code == 0
     result = cli("predict", bad, "--out", tmp_path / "out", *LIGHT, "--image-topic", "/camera/image_raw")
     assert result.exit_code == 2, result.output
-    assert f"error: {bad}, topic /camera/image_raw: {CHUNK}" in " ".join(result.output.split())
+    assert f"error: {bad}, topic /camera/image_raw: {chunk_named(good)}" in " ".join(result.output.split())
     assert not (tmp_path / "out" / "corrupt.wasr.mcap").exists()
 
 
 def test_a_corrupt_chunk_of_camera_info_or_imu_is_refused_before_any_frame(tmp_path, corrupt_bag):
     from wasr.data.synthetic.writers import write_calibration
 
-    _, bad = corrupt_bag
+    good, bad = corrupt_bag
     imu = ["--model", "wasr_resnet18_imu", "--random-weights", "--size", "64x48", "--backend", "torch",
            "--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data"]
     result = cli("predict", bad, "--out", tmp_path / "a", *imu, "--camera-info-topic", "/camera/camera_info")
-    assert result.exit_code == 2 and f"{bad}, topic /camera/camera_info: {CHUNK}" in " ".join(result.output.split())
+    named = chunk_named(good)
+    assert result.exit_code == 2 and f"{bad}, topic /camera/camera_info: {named}" in " ".join(result.output.split())
     calibration = write_calibration(tmp_path / "camera.yaml", np.array([[60.0, 0, 32], [0, 60, 24], [0, 0, 1]]),
                                     (64, 48))
     result = cli("predict", bad, "--out", tmp_path / "b", *imu, "--calib", calibration)
-    assert result.exit_code == 2 and f"{bad}, topic /imu/data: {CHUNK}" in " ".join(result.output.split())
+    assert result.exit_code == 2 and f"{bad}, topic /imu/data: {named}" in " ".join(result.output.split())
 
 
 def test_a_corrupt_chunk_of_a_bag_without_chunk_indexes_is_refused_by_its_crc(tmp_path, corrupt_bag):
