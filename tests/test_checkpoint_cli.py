@@ -52,19 +52,19 @@ def test_an_odd_checkpoint_is_named_by_inspect_predict_and_export(odd, name, tmp
 
 
 def test_export_into_a_folder_writes_the_model_name_there(tmp_path):
-    code, output = run("export", "--model", "wasr_resnet18", "--size", "64x48", "--out", tmp_path)
+    code, output = run("export", "--model", "wasr_resnet18", "--random-weights", "--size", "64x48", "--out", tmp_path)
     assert code == 0, output
     assert f"wrote {tmp_path / 'wasr_resnet18.onnx'}: ONNX Runtime vs PyTorch" in output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wasr_resnet18.onnx"]
 
 
 def test_export_refuses_a_name_that_is_no_onnx_file_and_a_folder_it_cannot_write(tmp_path):
-    code, output = run("export", "--model", "wasr_resnet18", "--size", "64x48", "--out", tmp_path / "model")
+    code, output = run("export", "--model", "wasr_resnet18", "--random-weights", "--size", "64x48", "--out", tmp_path / "model")
     assert code == 2 and f"{tmp_path / 'model'}: give a .onnx file to write, or an existing folder to write " \
                           "wasr_resnet18.onnx into" in output
     (tmp_path / "notes").write_text("a file where a folder would go")
     target = tmp_path / "notes" / "deeper" / "m.onnx"
-    code, output = run("export", "--model", "wasr_resnet18", "--size", "64x48", "--out", target)
+    code, output = run("export", "--model", "wasr_resnet18", "--random-weights", "--size", "64x48", "--out", target)
     assert code == 2 and f"{target}: cannot write the ONNX file there ({tmp_path / 'notes'} is a file, " \
                           "not a folder)" in output
     assert "Traceback" not in output and sorted(p.name for p in tmp_path.iterdir()) == ["notes"]

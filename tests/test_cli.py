@@ -38,11 +38,11 @@ def test_inspect_tells_which_model_a_checkpoint_fits(tmp_path):
 
 
 def test_a_bad_size_is_explained(tmp_path):
-    result = run("export", "--model", "wasr_resnet18", "--size", "161x96", "--out", str(tmp_path / "m.onnx"))
+    result = run("export", "--model", "wasr_resnet18", "--random-weights", "--size", "161x96", "--out", str(tmp_path / "m.onnx"))
     assert result.returncode == 2
     assert "multiples of 8" in result.stderr and "height of 96 and a width of 160 or 168" in result.stderr
     assert not (tmp_path / "m.onnx").exists()
-    result = run("export", "--size", "big", "--out", str(tmp_path / "m.onnx"))
+    result = run("export", "--model", "wasr_resnet18", "--random-weights", "--size", "big", "--out", str(tmp_path / "m.onnx"))
     assert result.returncode == 2 and "WIDTHxHEIGHT" in result.stderr
 
 

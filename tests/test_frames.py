@@ -51,11 +51,12 @@ def test_a_colour_file_is_not_a_mask(tmp_path):
         read_mask(tmp_path / "rgb.png")
 
 
-def test_folder_frames_come_sorted_with_times_from_names(tmp_path):
+def test_folder_frames_come_sorted_with_times_from_names_when_asked(tmp_path):
     for name in ("1700000000.50", "1700000000.00", "1700000000.25"):
         write_image(tmp_path / f"{name}.jpg", gradient())
     (tmp_path / "notes.txt").write_text("not a frame")
-    frames = list(open_frames(tmp_path))
+    assert [f.time for f in open_frames(tmp_path)] == [None, None, None]  # a number in a name is no time unasked
+    frames = list(open_frames(tmp_path, "names"))
     assert [f.name for f in frames] == ["1700000000.00", "1700000000.25", "1700000000.50"]
     assert [f.time for f in frames] == [1700000000.0, 1700000000.25, 1700000000.5]
     assert frames[0].image.shape == (48, 64, 3)

@@ -285,7 +285,7 @@ def test_onnx_export_matches_pytorch_float32(tmp_path, name):
 
 
 def test_cli_export(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "wasr", "export", "--model", "wasr_resnet18", "--size", "64x48",
+    out = subprocess.run([sys.executable, "-m", "wasr", "export", "--model", "wasr_resnet18", "--random-weights", "--size", "64x48",
                           "--out", str(tmp_path / "plain.onnx")], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "relative error" in out.stdout and (tmp_path / "plain.onnx").is_file()

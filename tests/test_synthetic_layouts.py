@@ -149,7 +149,8 @@ def test_video_with_its_imu_log_reproduces_the_horizon_through_wasr_horizon(tmp_
     offsets = truth["imu_offsets"]
     result = subprocess.run([sys.executable, "-m", "wasr", "horizon", str(video), "-c",
                              str(tmp_path / "run_calibration.yaml"), "--imu-log", str(tmp_path / "run_imu.csv"),
-                             "--roll-offset", str(offsets["roll"]), "--pitch-offset", str(offsets["pitch"])],
+                             "--roll-offset", str(offsets["roll"]), "--pitch-offset", str(offsets["pitch"]),
+                             "--out", str(tmp_path / "run_imus")],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     for frame in frames:

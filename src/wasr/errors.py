@@ -14,3 +14,28 @@ class InputError(ValueError):
 
 class MissingPackage(InputError, ImportError):
     """An optional package a chosen feature needs is not installed; the message names the extra to install."""
+
+
+#: The optional packages by top-level module, and the extra of wasr (``pip install 'wasr[EXTRA]'``) that has them.
+EXTRAS = {"onnx": "onnx", "onnxruntime": "onnx", "openvino": "openvino", "nncf": "int8", "mcap": "ros",
+          "mcap_ros2": "ros", "rosbags": "ros", "cyclonedds": "ros", "foxglove": "ros", "tensorboard": "tensorboard"}
+
+
+def missing_extra(error: ImportError) -> MissingPackage | None:
+    """The :class:`MissingPackage` of an import that failed for want of an optional package (None for others)."""
+    module = (getattr(error, "name", None) or "").partition(".")[0]
+    if module not in EXTRAS:
+        return None
+    return MissingPackage(f"this needs the optional package {module}, which is not installed: "
+                          f"pip install 'wasr[{EXTRAS[module]}]'")
+
+
+def require_packages(what: str, *modules: str) -> None:
+    """Refuse (:class:`MissingPackage`, naming the extra) when a module ``what`` needs is not installed."""
+    import importlib.util
+
+    absent = [m for m in modules if importlib.util.find_spec(m) is None]
+    if absent:
+        extras = sorted({EXTRAS[m] for m in absent})
+        raise MissingPackage(f"{what} needs {', '.join(absent)}, not installed: "
+                             + " ".join(f"pip install 'wasr[{e}]'" for e in extras))

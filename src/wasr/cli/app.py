@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 from typer.core import TyperGroup
 
-from ..errors import InputError
+from ..errors import InputError, missing_extra
 
 #: What a user's input can raise: printed as one line naming the file or setting, exit status 2.
 USER_ERRORS = (InputError, OSError)
@@ -24,6 +24,10 @@ class _Commands(TyperGroup):
             return super().invoke(ctx)
         except USER_ERRORS as error:
             fail(error)
+        except ImportError as error:  # an optional package absent where no check named it first
+            if (missing := missing_extra(error)) is None:
+                raise
+            fail(missing)
 
 
 app = typer.Typer(cls=_Commands, no_args_is_help=True)  # its help: the docstring of _main

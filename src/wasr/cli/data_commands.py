@@ -23,13 +23,13 @@ def horizon(
     pitch: Optional[float] = PITCH,
     imu_units: Units = IMU_UNITS,
     clock_offset: float = CLOCK_OFFSET,
-    frame_times: Optional[Path] = FRAME_TIMES,
+    frame_times: Optional[str] = FRAME_TIMES,
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,
     offsets: OffsetSource = OFFSETS,
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="output folder (default: an 'imus' folder beside "
-                                       "SOURCE)"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder of the masks (never inside a dataset by "
+                             "default: give it, e.g. an imus/ folder of your own)"),
     overlay_dir: Optional[Path] = typer.Option(None, help="also write the frames with the horizon drawn, here"),
     overwrite: bool = typer.Option(False, help="replace the masks an earlier `wasr horizon` wrote there"),
 ) -> None:

@@ -34,15 +34,18 @@ def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt
 def export(
     out: Path = typer.Option(..., "--out", "-o", help="the .onnx file to write, or an existing folder to write "
                              "<model>.onnx in"),
-    model: str = typer.Option("wasr_resnet101_imu", help="registered model name"),
-    weights: Optional[Path] = typer.Option(None, help="checkpoint to export"),
+    model: Optional[str] = typer.Option(None, help="registered model name (default: the one --weights holds)"),
+    weights: Optional[str] = typer.Option(None, help="checkpoint to export, or 'published' (with --model)"),
+    random_weights: bool = typer.Option(False, help="export --model with random weights (for trying it)"),
     size: Optional[str] = typer.Option(None, help="WIDTHxHEIGHT the graph is traced at (default: the model card's)"),
     dynamic_size: bool = typer.Option(False, help="let height and width vary (multiples of the card's size_multiple)"),
 ) -> None:
     """Export a model to ONNX (dynamic batch) and check it against PyTorch float32."""
     from ..inference.export import export_onnx
+    from ..models.resolve import model_to_run
 
-    report = export_onnx(model, out, str(weights) if weights else None, parse_size(size) if size else None, dynamic_size)
+    name = model_to_run(weights, model, random_weights)
+    report = export_onnx(name, out, weights, parse_size(size) if size else None, dynamic_size)
     typer.echo(f"wrote {report.path}: ONNX Runtime vs PyTorch float32 on {report.checked_on}: relative error "
                f"{report.relative_error:.2e}, argmax agreement {report.argmax_agreement:.2%}")
 

@@ -40,7 +40,9 @@ ROLL = typer.Option(None, help="fixed roll in degrees for every frame", rich_hel
 PITCH = typer.Option(None, help="fixed pitch in degrees for every frame", rich_help_panel=HOR)
 IMU_UNITS = typer.Option(Units.deg, help="units of the IMU log's angles", rich_help_panel=HOR)
 CLOCK_OFFSET = typer.Option(0.0, help="seconds added to frame times to reach the log's clock", rich_help_panel=HOR)
-FRAME_TIMES = typer.Option(None, help="CSV frame,timestamp for a folder of frames", rich_help_panel=HOR)
+FRAME_TIMES = typer.Option(None, help="frame times of a folder of images: a CSV frame,timestamp, or 'names' (each "
+                           "file name is its time in seconds); without it images have no time (a video's frames "
+                           "take their presentation times)", rich_help_panel=HOR)
 MAX_GAP = typer.Option(1.0, help="longest IMU dropout (s) to interpolate across", rich_help_panel=HOR)
 ROLL_OFFSET = typer.Option(0.0, help="mounting roll of the camera (deg), subtracted", rich_help_panel=HOR)
 PITCH_OFFSET = typer.Option(0.0, help="mounting pitch of the camera (deg), subtracted", rich_help_panel=HOR)

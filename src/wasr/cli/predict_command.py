@@ -43,7 +43,7 @@ def predict(
     pitch: Optional[float] = PITCH,
     imu_units: Units = IMU_UNITS,
     clock_offset: float = CLOCK_OFFSET,
-    frame_times: Optional[Path] = FRAME_TIMES,
+    frame_times: Optional[str] = FRAME_TIMES,
     max_gap: float = MAX_GAP,
     roll_offset: float = ROLL_OFFSET,
     pitch_offset: float = PITCH_OFFSET,

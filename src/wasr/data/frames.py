@@ -4,10 +4,13 @@
 stream an ``rtsp://``, ``http(s)://`` (MJPEG, HLS...) or other FFmpeg URL, a video a file
 with a video suffix (or an ``http(s)://`` URL whose path has one), anything else images.  A camera or a stream is *live*: it runs until
 it ends or the run stops, and each frame's time is the wall clock when it was read
-(seconds since the epoch).  Otherwise a frame's time (seconds) comes from, in order: a
-frame-times CSV (``frame,timestamp``), the file name when it is a number
-(``1690000000.250.jpg``), or, for a video, the frame index over the frame rate.  Frames
-without any of these have no time (None).  Each frame names its ``sequence`` (the video's
+(seconds since the epoch).  Otherwise a frame's time (seconds) comes from a frame-times CSV
+(``frame,timestamp``) when one is given; else a video's frame (a file, or a file on a server)
+takes its presentation time (its pts in the stream's time base, from the stream's start; a
+variable-frame-rate recording keeps its real times), and an image has none (None) unless
+the user says its file name is its time (``frame_times=NAME_TIMES``, ``--frame-times names``:
+``1690000000.250.jpg`` is 1690000000.25 s).  A number in a name is never taken as a time
+unasked: ``00008.jpg`` is the 9th frame of a sequence, not 8.0 s.  Each frame names its ``sequence`` (the video's
 or stream's name, an image's folder below the root), where a temporal model's context
 starts afresh.
 """
@@ -32,7 +35,7 @@ from ..errors import InputError
 from ..imageio import ImageError, check_pixels, read_image
 from ..outputs import MANIFEST
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".gif")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
 STREAM_SCHEMES = ("rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt")
 _CAMERA = re.compile(r"(\d+)|/dev/video(\d+)")
@@ -125,10 +128,17 @@ def frame_key(name: str) -> str:
     return (path.with_suffix("") if path.suffix.lower() in IMAGE_SUFFIXES else path).as_posix()
 
 
-def read_frame_times(path) -> dict[str, float]:
+#: ``--frame-times names``: each image's file name is its time in seconds (``1690000000.250.jpg``).
+NAME_TIMES = "names"
+
+
+def read_frame_times(path) -> dict[str, float] | str:
     """A CSV ``frame,timestamp`` -> {frame: seconds}; a frame is named by its path below the source,
     with or without its suffix (:func:`frame_key`: as :attr:`ImageFiles.names`; a video's frame by
-    its index, ``00012``).  A frame named twice is an error naming both lines."""
+    its index, ``00012``).  A frame named twice is an error naming both lines.  ``names``
+    (:data:`NAME_TIMES`) is kept as it is: the images' file names are their times."""
+    if str(path) == NAME_TIMES:
+        return NAME_TIMES
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: frame-times file not found")
@@ -148,18 +158,24 @@ def read_frame_times(path) -> dict[str, float]:
     return times
 
 
-def frame_time(name: str, frame_times: dict[str, float] | None = None) -> float | None:
-    """An image's time: from ``frame_times`` by its name (see :func:`read_frame_times`; given, it must
-    name the frame: its file name is then no fallback), else its file name when that is a number."""
+def frame_time(name: str, frame_times: dict[str, float] | str | None = None) -> float | None:
+    """A frame's time from ``frame_times`` (see :func:`read_frame_times`): its row (given, it must name
+    the frame), or with :data:`NAME_TIMES` its file name read as seconds; None without ``frame_times``."""
+    if frame_times == NAME_TIMES:
+        try:
+            seconds = float(Path(name).name)
+        except ValueError:
+            seconds = math.nan
+        if not math.isfinite(seconds):
+            raise InputError(f"frame {name}: --frame-times names reads each file name as its time in seconds, and "
+                             f"{Path(name).name!r} is not a number (give a frame-times CSV instead)")
+        return seconds
     if frame_times:
         if name not in frame_times:
             raise InputError(f"frame {name}: the frame-times file has no row for it (frames are named by their "
                              "path below the source, with or without the suffix; a video's by index, 00012)")
         return frame_times[name]
-    try:
-        return float(Path(name).name)
-    except ValueError:
-        return None
+    return None
 
 
 def is_url(source) -> bool:
@@ -214,6 +230,9 @@ class Capture:
                  max_frames: int | None = None, timeout_s: float = 10.0):
         import cv2
 
+        if frame_times == NAME_TIMES:
+            raise InputError(f"{source}: --frame-times names is for images named by their times; a video's frames "
+                             "take their presentation times (or give a frame-times CSV of frame index, seconds)")
         self.selection = Selection(stride, max_frames)
         self.source, self.kind = str(source), source_kind(source)
         self.name, self.live = sequence_name(source), self.kind in ("camera", "stream")
@@ -258,11 +277,13 @@ class Capture:
             raise RuntimeError(f"{self.source}: a capture is read once")
         try:
             index = kept = 0
+            last = None  # the previous decoded frame's presentation time (s)
             while self.selection.max_frames is None or kept < self.selection.max_frames:
                 if not self.selection.keeps(index):
                     if not capture.grab():
                         self.ended = True
                         break
+                    last = self._media_time(capture, index, last)
                     index += 1
                     continue
                 ok, bgr = capture.read()
@@ -270,14 +291,30 @@ class Capture:
                     self.ended = True
                     break
                 name = f"{index:05d}"
+                if not self.live:
+                    last = self._media_time(capture, index, last)
                 when = (time.time() if self.live else frame_time(name, self.frame_times) if self.frame_times
-                        else index / self.fps if self.fps else None)
+                        else last)
                 yield Frame(name, index, when, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self.name, self.live,
                             path=f"{self.name}/{name}", where=f"{self.source}, frame {index}",
                             record={"frame": name, "index": index, "time": when, "sequence": self.name})
                 index, kept = index + 1, kept + 1
         finally:
             capture.release()
+
+    def _media_time(self, capture, index: int, last: float | None) -> float | None:
+        """The presentation time (s) of the frame just decoded (a file's, not a live source's); refused
+        when it does not come after the one before (a file whose timestamps are broken)."""
+        import cv2
+
+        if self.live:
+            return None
+        seconds = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        if not math.isfinite(seconds) or (last is not None and seconds <= last):
+            raise ImageError(f"{self.source}, frame {index}: presentation time {seconds:.3f} s does not come after "
+                             f"the previous frame's {last if last is not None else math.nan:.3f} s (broken "
+                             "timestamps); give the frames' times with a frame-times CSV")
+        return seconds
 
     def close(self) -> None:
         """Release a capture that is not going to be read."""
@@ -367,7 +404,10 @@ class ImageFiles:
         self.indices = list(self.selection.apply(range(len(files))))
         self.names = [file.relative_to(self.root).with_suffix("").as_posix() for file in self.files]
         self.source, self.frame_times = str(source), frame_times or {}
-        if missing := [n for n in self.names if frame_times and n not in frame_times]:  # checked before any work
+        if frame_times == NAME_TIMES:  # every name a number of seconds, checked before any work
+            for name in self.names:
+                frame_time(name, NAME_TIMES)
+        elif missing := [n for n in self.names if frame_times and n not in frame_times]:
             raise InputError(f"{source}: the frame-times file has no row for {len(missing)} of the {len(self.names)} "
                              f"frames (first: {', '.join(missing[:3])}); name each frame by its path below the "
                              "source, with or without its suffix")

@@ -34,8 +34,8 @@ def logged_angles(log: ImuLog, clock_offset_s: float = 0.0) -> AngleSource:
     """Angles interpolated from ``log`` at each frame's time plus ``clock_offset_s``."""
     def angles(frame: Frame) -> tuple[float, float]:
         if frame.time is None:
-            raise ImuError(f"frame {frame.name} has no time: name frames by their time in seconds, "
-                           "give a frame-times CSV, or use a video")
+            raise ImuError(f"frame {frame.name} has no time: give a frame-times CSV (--frame-times FILE), or "
+                           "--frame-times names when the file names are times in seconds, or use a video")
         roll, pitch = log.at(frame.time + clock_offset_s)
         return float(roll[0]), float(pitch[0])
     return angles
@@ -142,13 +142,6 @@ class HorizonRun:
                 f"(after offsets {self.offsets.roll:.3f}, {self.offsets.pitch:.3f})"]
 
 
-def default_mask_folder(source) -> Path:
-    """Where masks of ``source`` go by default: ``imus/`` beside a folder of frames (MaSTr1325's layout),
-    ``<stem>_imus/`` beside a video or an image."""
-    source = Path(source)
-    return source.parent / "imus" if source.is_dir() else source.parent / f"{source.stem}_imus"
-
-
 def write_horizon_masks(source: ImageFiles | Capture, calibration: Calibration, angles: AngleSource,
                         out_dir, offsets: Offsets = Offsets(), overlay_dir=None,
                         progress: Callable[[int, int], None] | None = None, overwrite: bool = False) -> HorizonRun:
@@ -184,20 +177,17 @@ def write_horizon_masks(source: ImageFiles | Capture, calibration: Calibration, 
     return run
 
 
-def write_source_masks(source: str, calibration_file, angles: AngleOptions, out=None, overlay_dir=None,
+def write_source_masks(source: str, calibration_file, angles: AngleOptions, out, overlay_dir=None,
                        frame_times=None, overwrite: bool = False,
                        progress: Callable[[int, int], None] | None = None) -> HorizonRun:
     """``wasr horizon``: the masks of a folder (recursive), an image, a glob or a video, from the
     ``calibration_file`` and ``angles`` (:class:`AngleOptions`), as :func:`write_horizon_masks` writes
-    them; ``out`` defaults to :func:`default_mask_folder` of the folder (a glob's: the folder its
-    matches share); ``frame_times``: a CSV of frame,timestamp for a folder of frames."""
+    them into ``out`` (no default: a folder beside the frames would be inside the user's dataset);
+    ``frame_times``: a CSV of frame,timestamp for a folder of frames."""
     if source_kind(source) in ("camera", "stream"):
         raise InputError(f"{source}: a live source has no end to write masks for; record it (or give a video, "
                          "a folder or a glob)")
     raw, mounting = angles.resolve(source)
     camera = load_calibration(calibration_file)
     frames = open_frames(source, read_frame_times(frame_times) if frame_times else None, exclude=(out, overlay_dir))
-    if out is None:
-        out = default_mask_folder(frames.root if isinstance(frames, ImageFiles) and not Path(source).is_file()
-                                  else source)
     return write_horizon_masks(frames, camera, raw, out, mounting, overlay_dir, progress, overwrite)

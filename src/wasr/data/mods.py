@@ -123,23 +123,37 @@ def _check_frame(frame, what: str, error: type[Exception]) -> None:
 
 def read_mods_json(path, error: type[Exception] = InputError) -> list[dict]:
     """The ``dataset.sequences`` list of a mods.json, every entry checked; ``error`` (an InputError
-    subclass) is raised naming the file, the entry and the field."""
+    subclass) is raised naming the file, the entry and the field.  A sequence or a frame listed twice
+    (it would be scored twice) and a ``num_frames`` that is not the count of ``frames`` are refused."""
     path = Path(path)
     data = _load(path, error)
     sequences = data.get("dataset", {}).get("sequences") if isinstance(data, dict) and isinstance(
         data.get("dataset"), dict) else None
     if not isinstance(sequences, list):
         raise error(f"{path}: not a MODS annotation file (expected dataset.sequences, a list)")
+    folders: dict[str, int] = {}
     for n, seq in enumerate(sequences):
         if not isinstance(seq, dict):
             raise error(f"{path}: sequence {n}: expected an object, got {type(seq).__name__}")
         folder = sequence_folder(seq, path, error)
+        if folder in folders:
+            raise error(f"{path}: sequence {folder} is listed twice (entries {folders[folder]} and {n}); each "
+                        "sequence once, or its frames are scored twice")
+        folders[folder] = n
         if not isinstance(seq.get("frames"), list):
             raise error(f"{path}: sequence {folder}: frames is {'missing' if 'frames' not in seq else 'not a list'}")
+        if "num_frames" in seq and not (_number(seq["num_frames"]) and seq["num_frames"] == len(seq["frames"])):
+            raise error(f"{path}: sequence {folder}: num_frames is {seq['num_frames']!r} but frames lists "
+                        f"{len(seq['frames'])}; the file is inconsistent (cut short, or edited)")
         if "exhaustive" in seq and not _number(seq["exhaustive"]):
             raise error(f"{path}: sequence {folder}: exhaustive is {seq['exhaustive']!r}; expected 0 or 1")
+        names: dict[str, int] = {}
         for i, frame in enumerate(seq["frames"]):
             _check_frame(frame, f"{path}: sequence {folder}, frame {i}", error)
+            if frame["image_file_name"] in names:
+                raise error(f"{path}: sequence {folder}: frame {frame['image_file_name']} is listed twice (frames "
+                            f"{names[frame['image_file_name']]} and {i}); each frame once, or it is scored twice")
+            names[frame["image_file_name"]] = i
     return sequences
 
 

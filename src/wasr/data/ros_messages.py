@@ -115,8 +115,20 @@ def definition(msgtype: str) -> str:
 
 # -- headers ------------------------------------------------------------------------------
 def stamp_ns(header) -> int:
-    """A header's stamp in nanoseconds."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    """A header's stamp in nanoseconds; a negative one (before 1970, or a clock never set) is refused."""
+    stamp = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    if stamp < 0:
+        raise InputError(f"the header stamp is negative (sec {int(header.stamp.sec)}, nanosec "
+                         f"{int(header.stamp.nanosec)}): a ROS time counts from 1970")
+    return stamp
+
+
+def missing_fields(msg, msgtype: str) -> list[str]:
+    """The fields of ``msgtype`` (``pkg/msg/Name``, one of :data:`FIELDS`) that a decoded ``msg`` lacks:
+    a message whose schema's definition is not its name's.  Types not in :data:`FIELDS` are not checked."""
+    text = FIELDS.get(_short(msgtype), "")
+    names = [line.split()[1] for line in text.splitlines() if line.split() and "=" not in line]
+    return [name for name in names if not hasattr(msg, name)]
 
 
 def header(stamp: int, frame_id: str = "") -> dict:
@@ -236,8 +248,20 @@ def imu_message(stamp_header: dict, orientation) -> dict:
 OPENCV_DISTORTION = ("plumb_bob", "rational_polynomial", "")
 
 
+def _binning(msg, axis: str, where: str) -> int:
+    value = int(getattr(msg, f"binning_{axis}", 0) or 0)
+    if value < 0:
+        raise InputError(f"{where}: binning_{axis} is {value}; ROS's is 0 or 1 (none) or a positive factor")
+    return max(value, 1)
+
+
 def camera_calibration(msg, where: str) -> Calibration:
-    """The camera of a ``sensor_msgs/CameraInfo``: K, D (plumb_bob or rational_polynomial) and its size."""
+    """The camera of a ``sensor_msgs/CameraInfo`` for the images it comes with: K, D (plumb_bob or
+    rational_polynomial) and their size.  As ROS defines them, ``width``/``height`` and K are the
+    full calibrated resolution, ``roi`` the region (in those pixels; width or height 0: all of it)
+    the images hold and ``binning_x``/``binning_y`` the factor they are then reduced by: the
+    images' size is the ROI's over the binning, and K is shifted by the ROI's offset and divided
+    by the binning (as ROS's image_geometry does)."""
     model = str(msg.distortion_model)
     if model not in OPENCV_DISTORTION:
         raise InputError(f"{where}: distortion model {model!r} is not supported; use plumb_bob or "
@@ -245,10 +269,24 @@ def camera_calibration(msg, where: str) -> Calibration:
     K = np.asarray(msg.k, np.float64).reshape(-1)
     if K.size != 9 or not K.any():
         raise InputError(f"{where}: the camera matrix k is empty (an uncalibrated camera); give --calib")
-    size = (int(msg.width), int(msg.height)) if int(msg.width) and int(msg.height) else None
+    width, height = int(msg.width), int(msg.height)
+    if not (width > 0 and height > 0):
+        raise InputError(f"{where}: the CameraInfo gives no image size ({width}x{height}); give --calib")
+    K = K.reshape(3, 3).copy()
+    roi = getattr(msg, "roi", None)
+    x, y = (int(getattr(roi, k, 0) or 0) for k in ("x_offset", "y_offset")) if roi is not None else (0, 0)
+    w, h = (int(getattr(roi, k, 0) or 0) for k in ("width", "height")) if roi is not None else (0, 0)
+    w, h = w or width - x, h or height - y
+    if x < 0 or y < 0 or w <= 0 or h <= 0 or x + w > width or y + h > height:
+        raise InputError(f"{where}: roi {w}x{h} at ({x}, {y}) is not inside the {width}x{height} image")
+    bx, by = _binning(msg, "x", where), _binning(msg, "y", where)
+    K[0, 2], K[1, 2] = K[0, 2] - x, K[1, 2] - y
+    K[0] /= bx
+    K[1] /= by
+    size = (w // bx, h // by)
     d = np.asarray(msg.d, np.float64).reshape(-1)
     try:
-        return Calibration(K.reshape(3, 3), d if d.size else None, size, source=where)
+        return Calibration(K, d if d.size else None, size, source=where, exact=True)
     except InputError as e:
         raise InputError(f"{where}: {e}") from None
 

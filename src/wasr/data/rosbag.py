@@ -135,7 +135,16 @@ class Bag:
         return self.topics[topic]
 
     def messages(self, topic: str) -> Iterator[tuple[int, object]]:
-        """(log time in ns, decoded message) of ``topic``, in log-time order."""
+        """(log time in ns, decoded message) of ``topic``, in log-time order; a message without the fields
+        of the type its schema names is a BagError naming it."""
+        for index, (log_time, message) in enumerate(self._decoded(topic)):
+            if missing := ros.missing_fields(message, self.topics[topic]):
+                raise BagError(f"{self.path}, topic {topic}, message {index}: it has no {', '.join(missing)}, "
+                               f"fields of the {self.topics[topic]} its schema names: the schema's definition is "
+                               "not that type's")
+            yield log_time, message
+
+    def _decoded(self, topic: str) -> Iterator[tuple[int, object]]:
         if self._mcap:
             from mcap.reader import make_reader
             from mcap_ros2.decoder import DecoderFactory
@@ -164,8 +173,16 @@ class Bag:
         """The messages of an image topic (Image or CompressedImage) with their header stamps, in log-time order."""
         self.require(topic, (ros.IMAGE, ros.COMPRESSED), "--image-topic")
         for index, (_, msg) in enumerate(self.messages(topic)):
-            yield BagFrame(index, ros.stamp_ns(msg.header), str(msg.header.frame_id), msg,
-                           f"{self.path}, topic {topic}, message {index}")
+            where = f"{self.path}, topic {topic}, message {index}"
+            yield BagFrame(index, stamp(msg, where), str(msg.header.frame_id), msg, where)
+
+
+def stamp(msg, where: str) -> int:
+    """A message's header stamp (ns); a negative one is a BagError naming the message."""
+    try:
+        return ros.stamp_ns(msg.header)
+    except InputError as e:
+        raise BagError(f"{where}: {e}" if where else str(e)) from None
 
 
 def imu_log(bag: Bag, topic: str, mount=(0.0, 0.0, 0.0, 1.0), max_gap_s: float = 1.0) -> ImuLog:
@@ -179,7 +196,7 @@ def imu_log(bag: Bag, topic: str, mount=(0.0, 0.0, 0.0, 1.0), max_gap_s: float =
                            "(orientation_covariance[0] is -1)")
         q = msg.orientation
         try:
-            rows.append((ros.stamp_ns(msg.header), *ros.camera_angles((q.x, q.y, q.z, q.w), mount)))
+            rows.append((stamp(msg, ""), *ros.camera_angles((q.x, q.y, q.z, q.w), mount)))
         except InputError as e:
             raise BagError(f"{bag.path}, topic {topic}, message {index}: {e}") from None
     rows.sort(key=lambda row: row[0])

@@ -26,29 +26,49 @@ _K_KEYS = ("M1", "camera_matrix", "K")
 _D_KEYS = ("D1", "distortion_coefficients", "D")
 
 
+class CalibrationError(InputError):
+    """A calibration file that cannot be read or lacks what is needed."""
+
+
 @dataclass(frozen=True)
 class Calibration:
-    """Intrinsics ``K`` (3 x 3), OpenCV ``dist`` (or None) and the ``size`` (W, H) they are for."""
+    """Intrinsics ``K`` (3 x 3), OpenCV ``dist`` (or None) and the ``size`` (W, H) they are for.
+
+    ``exact``: the camera is for images of exactly ``size`` (a CameraInfo describes the images
+    it comes with), never resized ones."""
 
     K: np.ndarray
     dist: np.ndarray | None = None
     size: tuple[int, int] | None = None
     source: str = field(default="", compare=False)
+    exact: bool = field(default=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "K", _as_intrinsics(self.K))
         object.__setattr__(self, "dist", _as_distortion(self.dist))
 
     def for_size(self, size: tuple[int, int]) -> "Calibration":
-        """This camera for images resized to ``size`` (W, H); the size must be known first."""
+        """This camera for images resized to ``size`` (W, H), the same scale in x and y.
+
+        Refused (:class:`CalibrationError`): a calibration of no known size, frames of another
+        aspect ratio (a 16:9 calibration on 4:3 frames, a rotated image: more than a pixel off a
+        uniform resize), and for an ``exact`` camera any other size."""
         size = (int(size[0]), int(size[1]))
-        if self.size is None or self.size == size:
-            return self if self.size == size else Calibration(self.K, self.dist, size, self.source)
+        if self.size == size:
+            return self
+        where = self.source or "the calibration"
+        if self.size is None:
+            raise CalibrationError(f"{where}: it names no image size, so it cannot be fitted to frames of "
+                                   f"{size[0]}x{size[1]}; add the size it was made at (width and height, or "
+                                   "imageSize)")
+        (width, height), (w, h) = self.size, size
+        if self.exact:
+            raise CalibrationError(f"{where}: the camera is for images of {width}x{height}, the frame is {w}x{h}")
+        if abs(height * w / width - h) > 1 and abs(width * h / height - w) > 1:
+            raise CalibrationError(f"{where}: made for {width}x{height} (aspect {width / height:.3f}), the frame is "
+                                   f"{w}x{h} (aspect {w / h:.3f}): not a resize of the calibrated image (cropped, "
+                                   "rotated or another camera mode); calibrate the camera at this size")
         return Calibration(scale_intrinsics(self.K, self.size, size), self.dist, size, self.source)
-
-
-class CalibrationError(InputError):
-    """A calibration file that cannot be read or lacks what is needed."""
 
 
 _ABSENT = object()

@@ -28,8 +28,8 @@ import numpy as np
 import torch
 
 from ..data.synthetic import generate_scenes
-from ..errors import InputError
-from ..models import Preprocess, build_model
+from ..errors import InputError, require_packages
+from ..models import Preprocess, build_model, get_config
 
 
 @dataclass
@@ -101,6 +101,8 @@ def _temporary(path: Path) -> Path:
 def export_onnx(model: str, out, weights=None, size: tuple[int, int] | None = None, dynamic_size: bool = False,
                 opset: int = 17) -> ExportReport:
     """Write ``model`` (with ``weights``) as ONNX to ``out`` (see :func:`onnx_path`), check it with ONNX Runtime."""
+    model = get_config(model).name  # an unknown name is refused before anything is made
+    require_packages("ONNX export", "onnx", "onnxruntime")
     path = onnx_path(out, model)
     _temporary(path).unlink()  # before the (slow) build
     return export_network(build_model(model, weights=weights), path, size, dynamic_size, opset)

@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..data.frames import Frame
+from ..data.frames import NAME_TIMES, Frame
 
 from ..errors import InputError
 from ..files import sha256
@@ -61,7 +61,8 @@ class HorizonSource:
         camera = load_calibration(calibration)
         raw, offsets = angles.resolve(source)
         key = {"calibration": sha256(calibration), **angles.key(),
-               "frame_times": sha256(frame_times) if frame_times else None}
+               "frame_times": None if frame_times is None else
+               frame_times if str(frame_times) == NAME_TIMES else sha256(frame_times)}
         if camera_height is not None:
             key["camera_height"] = camera_height
         return cls(angles=lambda frame: offsets.apply(*raw(frame)), calibration=camera, camera_height=camera_height,

@@ -18,6 +18,7 @@ What each guarantee rests on:
 
 from __future__ import annotations
 
+from ..errors import InputError
 from ..imageio import pixel_limit
 from ..outputs import OutputFolder
 from . import loop
@@ -28,7 +29,13 @@ from .spec import PredictSpec
 
 
 def prepare(spec: PredictSpec, card):
-    """The source of ``spec`` opened for a model with ``card``: every input checked before a model is built."""
+    """The source of ``spec`` opened for a model with ``card``: every input checked before a model is built.
+    A temporal model with a stride is refused: its memory would take every N-th frame as the next one."""
+    stride = spec.selection.stride
+    if card.stateful and stride > 1:
+        raise InputError(f"--stride {stride}: {card.name} remembers the {card.context} frames before each one as "
+                         f"consecutive frames; fed every {stride}th frame its memory would span "
+                         f"{card.context * stride} frames; run it on every frame (--stride 1)")
     with pixel_limit(spec.max_pixels):
         return open_source(spec, card)
 

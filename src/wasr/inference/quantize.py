@@ -217,7 +217,26 @@ def read_record(path) -> dict:
         raise InputError(f"{meta}: not a quantized model's record ({e})") from None
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise InputError(f"{meta}: not a quantized model's record (format {FORMAT!r} expected)")
+    for key, (check, form) in _RECORD.items():
+        if key not in record or not check(record[key]):
+            found = "missing" if key not in record else f"{record[key]!r}"
+            raise InputError(f"{meta}: {key} is {found}, expected {form}; write the record again with `wasr quantize`")
     return record
+
+
+def _text(value) -> bool:
+    return isinstance(value, str) and bool(value)
+
+
+#: The keys a quantized model's record must have, and their form (what the runner reads).
+_RECORD = {
+    "model": (_text, "a model name"),
+    "size": (lambda v: isinstance(v, list) and len(v) == 2 and all(type(n) is int and n > 0 for n in v),
+             "[width, height], two positive whole numbers"),
+    "weights": (lambda v: v is None or _text(v), "the weights' SHA-256, or null (random weights)"),
+    "files": (lambda v: isinstance(v, dict) and all(_text(v.get(k)) for k in ("xml", "bin")),
+              "{xml: SHA-256, bin: SHA-256}"),
+}
 
 
 def check_record(path, model: str, size: tuple[int, int], weights: str | None) -> dict:

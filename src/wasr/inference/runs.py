@@ -98,6 +98,8 @@ def selection(chosen, frame_times: dict | None = None) -> dict:
     """The settings of a run's frame selection (a :class:`~wasr.data.frames.Selection`) and frame times
     (by digest): only what differs from every frame, untimed."""
     kept = chosen.settings()
-    if frame_times:
+    if isinstance(frame_times, str):  # NAME_TIMES: the names are the times
+        kept["frame_times"] = frame_times
+    elif frame_times:
         kept["frame_times"] = hashlib.sha256(json.dumps(sorted(frame_times.items())).encode()).hexdigest()
     return kept

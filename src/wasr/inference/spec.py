@@ -33,8 +33,8 @@ class PredictSpec:
     ``palette``: the masks' colours (or ``labels``, class ids); ``overlay``: overlays (images) or the
     overlay video (videos, cameras, streams); ``masks``: a video's per-frame masks; ``horizons``:
     where each frame's horizon and camera geometry come from (not for bags and MODS, which carry
-    their own); ``frame_times``: {frame: seconds}; ``layout``: ``tree`` or ``mods`` (SOURCE is a MODS
-    folder); ``bag``: a bag's topics (:class:`~wasr.inference.sources.bag.BagOptions`);
+    their own); ``frame_times``: {frame: seconds}, or ``"names"`` (file names are times); ``layout``:
+    ``tree`` or ``mods`` (SOURCE is a MODS folder); ``bag``: a bag's topics (:class:`~wasr.inference.sources.bag.BagOptions`);
     ``selection``: stride and max frames; ``sinks``: outputs besides the source's own (by name,
     :mod:`wasr.inference.sinks`); ``overwrite``: replace an earlier run's outputs made with other
     settings; ``max_pixels``: refuse larger frames (None: :data:`wasr.imageio.MAX_PIXELS`);
@@ -47,7 +47,7 @@ class PredictSpec:
     overlay: bool = False
     masks: bool = False
     horizons: HorizonSource | None = None
-    frame_times: dict[str, float] | None = None
+    frame_times: dict[str, float] | str | None = None
     layout: str = "tree"
     bag: object = None
     selection: Selection = field(default_factory=Selection)

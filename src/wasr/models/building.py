@@ -103,8 +103,15 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
-        load_weights(model, weights_file(name, weights),
-                     dtypes=str(weights) == PUBLISHED and config.weights.sha256 is None)
+        path = weights_file(name, weights)
+        try:
+            load_weights(model, path, dtypes=str(weights) == PUBLISHED and config.weights.sha256 is None)
+        except CheckpointError as e:
+            if str(weights) != PUBLISHED:
+                raise
+            Path(path).unlink(missing_ok=True)  # our own download, cut short or damaged: never used again
+            raise CheckpointError(f"{e}; it was the cached download of {name}'s published weights and is now "
+                                  "deleted: run again to download it afresh") from None
     return model
 
 
@@ -115,9 +122,15 @@ def parameter_count(name: str) -> int:
 
 
 def describe_models(pattern: str = "*") -> str:
-    """``wasr models``: a table of the cards whose names match ``pattern``; a model's name: its whole card."""
-    if pattern in list_models():
+    """``wasr models``: a table of the cards whose names match ``pattern``; a model's name: its whole card.
+    A name that is no model (no wildcard) is the error :func:`get_config` gives, with its close matches;
+    a pattern that matches none is an error too."""
+    import glob
+
+    if pattern in list_models() or not glob.has_magic(pattern):
         return f"{get_config(pattern).describe()}\n  parameters    {parameter_count(pattern):,}"
+    if not list_models(pattern):
+        raise InputError(f"no model matches {pattern!r}; models: {', '.join(list_models())}")
     lines = [f"{'name':<24}{'encoder':<11}{'imu':<5}{'family':<15}{'classes':>7}{'size':>9}{'stride':>7}"
              f"{'parameters':>12}  weights"]
     for name in list_models(pattern):

@@ -23,9 +23,11 @@ from .card import ModelCard
 
 
 def camera_for(calibration, frame_size: tuple[int, int]) -> Calibration:
-    """A calibration (or a bare K) for frames of ``frame_size`` (W, H)."""
-    camera = calibration if isinstance(calibration, Calibration) else Calibration(np.asarray(calibration))
-    return camera.for_size(frame_size) if camera.size else camera
+    """A calibration for frames of ``frame_size`` (W, H) (see :meth:`Calibration.for_size`), or a bare K:
+    the camera of frames of that size as they are."""
+    if not isinstance(calibration, Calibration):
+        return Calibration(np.asarray(calibration), size=tuple(frame_size))
+    return calibration.for_size(frame_size)
 
 
 class Preprocess:
