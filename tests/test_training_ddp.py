@@ -49,5 +49,5 @@ def test_under_ddp_the_per_step_decay_reaches_its_end(ddp_run):
     for rank in (rank0, rank1):
         assert torch.allclose(rank["rates"].double(), expected, rtol=1e-12)  # last step: 1e-4 * (1/3) ** 0.9
     config = load_config(None, [f"data.train.root={root}", "data.batch_size=1", "optim.schedule=step",
-                                "trainer.epochs=1"])
+                                "trainer.epochs=1", "model.backbone_weights=null"])
     assert plan(config, 6, world_size=2).steps == rank0["total"]  # --print-config predicts it

@@ -29,7 +29,7 @@ def sample():
 
 def test_config_overrides_and_unknown_settings(tmp_path):
     path = tmp_path / "c.yaml"
-    path.write_text("model: {name: wasr_resnet18}\noptim: {lr: 1.0e-5}\n")
+    path.write_text("model: {name: wasr_resnet18, backbone_weights: imagenet}\noptim: {lr: 1.0e-5}\n")
     config = load_config(path, ["trainer.epochs=3", "optim.lr=2e-4", "data.train.root=x"])
     assert config["model"]["name"] == "wasr_resnet18" and config["trainer"]["epochs"] == 3
     assert config["optim"]["lr"] == 2e-4 and config["model"]["backbone_weights"] == "imagenet"
@@ -44,9 +44,10 @@ def test_config_overrides_and_unknown_settings(tmp_path):
 
 
 def test_ablation_switches_pick_the_variant():
-    config = load_config(None, ["model.name=wasr_resnet50_imu", "model.imu=false"])
+    config = load_config(None, ["model.name=wasr_resnet50_imu", "model.imu=false", "model.backbone_weights=null"])
     assert model_name(config) == "wasr_resnet50"  # WaSR_NOIMU
-    assert model_name(load_config(None, ["model.name=wasr_resnet18", "model.imu=true"])) == "wasr_resnet18_imu"
+    assert model_name(load_config(None, ["model.name=wasr_resnet18", "model.imu=true",
+                                                 "model.backbone_weights=null"])) == "wasr_resnet18_imu"
 
 
 def test_geometric_augmentation_moves_image_labels_and_horizon_together(sample):
@@ -215,13 +216,16 @@ def test_lightning_loads_checkpoints_as_tensors_only_whatever_it_asks(tmp_path):
 
 
 def test_a_resume_may_change_only_how_long_and_where_it_runs():
-    saved = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5"])
+    saved = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5",
+                               "model.backbone_weights=null"])
     again = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=9", "data.workers=8",
                                "trainer.devices=2", "model.backbone_weights=null", "output=/elsewhere"])
     assert changed_settings(saved, again) == []
-    other = load_config(None, ["data.train.root=/data/b", "optim.lr=1e-5", "trainer.epochs=5", "data.batch_size=6"])
+    other = load_config(None, ["data.train.root=/data/b", "optim.lr=1e-5", "trainer.epochs=5", "data.batch_size=6",
+                               "model.backbone_weights=null"])
     assert changed_settings(saved, other) == ["data.train.root: '/data/a' then, '/data/b' now",
                                               "data.batch_size: 3 then, 6 now", "optim.lr: 0.0001 then, 1e-05 now"]
-    dropped = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5", "data.val=null"])
+    dropped = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5", "data.val=null",
+                                 "model.backbone_weights=null"])
     assert changed_settings(saved, dropped) == ["data.val: {'format': 'mastr', 'root': None, 'split': 'val'} then, "
                                                 "None now"]

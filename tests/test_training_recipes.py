@@ -357,7 +357,8 @@ def test_a_bad_setting_is_an_error_naming_it(override, message, mastr):
 def test_relative_paths_resolve_against_the_file_or_the_working_directory(tmp_path, monkeypatch):
     write_mastr(generate_scenes(5, 5, (64, 48)), tmp_path / "recipes" / "beside")
     write_mastr(generate_scenes(5, 10, (64, 48)), tmp_path / "work" / "here")
-    (tmp_path / "recipes" / "mine.yaml").write_text("data:\n  train: {format: mastr, root: beside, split: null}\n")
+    (tmp_path / "recipes" / "mine.yaml").write_text("model: {backbone_weights: null}\n"
+                                                    "data:\n  train: {format: mastr, root: beside, split: null}\n")
     monkeypatch.chdir(tmp_path / "work")
     config = load_config(tmp_path / "recipes" / "mine.yaml", ["data.val.root=here", "data.val.split=null"])
     assert len(open_dataset(config["data"]["train"], imu=False)) == 5  # the YAML's path: beside the file
@@ -490,3 +491,64 @@ def test_planned_config_and_a_results_lines_are_what_wasr_train_prints(mastr, tm
         planned_config({**config, "trainer": {**config["trainer"], "strategy": "ddpp"}})
     result = TrainResult(tmp_path, tmp_path / "final.safetensors", None, None, {"val/iou": 0.5, "train/loss": 2.0})
     assert result.lines() == [f"final weights   {tmp_path / 'final.safetensors'}", "val/iou           0.5000"]
+
+
+# -- issue 26, item 10: recipes that say everything, the published split lists ---------------------------
+def _dotted(config: dict, prefix: str = "") -> set[str]:
+    return {name for key, value in config.items() for name in (
+        _dotted(value, f"{prefix}{key}.") if isinstance(value, dict) and key not in ("train", "val")
+        else {f"{prefix}{key}"})}
+
+
+@pytest.mark.parametrize("recipe", recipe_names())
+def test_every_recipe_states_every_setting(recipe):
+    from wasr.training.config import DEFAULTS, _recipe
+
+    stated = _dotted(yaml.safe_load(_recipe(recipe).read_text()))
+    assert stated == _dotted(DEFAULTS), sorted(stated ^ _dotted(DEFAULTS))
+
+
+def test_the_ewasr_recipe_trains_on_one_gpu_as_the_published_one(mastr):
+    result = CliRunner().invoke(app, ["train", "--config", "ewasr", f"data.train.root={mastr}", "data.val=null",
+                                      "--print-config"])
+    assert result.exit_code == 0, result.output
+    trainer = yaml.safe_load(result.output)["trainer"]
+    assert trainer["devices"] == 1 and trainer["num_nodes"] == 1
+
+
+def test_a_config_naming_no_recipe_must_say_where_the_encoder_starts(mastr, tmp_path):
+    refused = CliRunner().invoke(app, ["train", f"data.train.root={mastr}", "data.val=null", "--print-config"])
+    assert refused.exit_code == 2 and "error: model.backbone_weights: a config that names no recipe must say where " \
+                                      "the encoder starts" in " ".join(refused.output.split())
+    (tmp_path / "mine.yaml").write_text(f"data: {{train: {{format: mastr, root: {mastr}}}, val: null}}\n")
+    assert CliRunner().invoke(app, ["train", "--config", str(tmp_path / "mine.yaml"), "--print-config"]).exit_code == 2
+    stated = CliRunner().invoke(app, ["train", "--config", str(tmp_path / "mine.yaml"), "model.backbone_weights=null",
+                                      "--print-config"])
+    assert stated.exit_code == 0, stated.output
+    printed = yaml.safe_load(stated.output)
+    published = load_config("wasr_pytorch", [f"data.train.root={mastr}", "data.val=null"])
+    for group in ("optim", "loss", "augment"):  # the defaults: the published recipe's optimizer, loss, augmentation
+        assert printed[group] == published[group]
+
+
+def test_the_published_split_lists_ship_with_the_package(tmp_path):
+    from wasr.data.datasets import split_list
+
+    train, val = split_list(tmp_path, "train"), split_list(tmp_path, "val")
+    assert len(train) == len(set(train)) == 1299 and len(val) == 26 and not set(train) & set(val)
+    assert train[:2] == ["0001", "0002"] and val[0] == "0028" and val[-1] == "old_0241"
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert "splits/*.txt" in pyproject["tool"]["setuptools"]["package-data"]["wasr.data"]
+    root = tmp_path / "mastr1325"  # a MaSTr1325 folder as it is downloaded: no split lists in it
+    for folder in ("images", "masks", "imus"):
+        (root / folder).mkdir(parents=True)
+    for name in val:
+        (root / "images" / f"{name}.jpg").write_bytes(b"")
+        (root / "masks" / f"{name}m.png").write_bytes(b"")
+    result = CliRunner().invoke(app, ["train", "--config", "cpu_smoke", f"data.train.root={root}",
+                                      "data.train.split=val", "data.val=null", "--print-config"])
+    assert result.exit_code == 0, result.output
+    assert "# training images     26" in result.output
+    missing = CliRunner().invoke(app, ["train", "--config", "cpu_smoke", f"data.train.root={root}", "data.val=null",
+                                       "--print-config"])
+    assert missing.exit_code == 2 and "1299 listed images are missing, e.g. 0001.jpg" in missing.output

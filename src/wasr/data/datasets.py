@@ -121,11 +121,29 @@ def _context_dir(folder: Path, context: int, what: str) -> None:
                            f"before each image ({what})")
 
 
+#: The splits of MaSTr1325 whose published lists wasr carries (``wasr/data/splits/``, see its README).
+PUBLISHED_SPLITS = ("train", "val")
+
+
+def split_list(root: Path, split: str) -> list[str]:
+    """The names of MaSTr1325 split ``split`` under ``root``: its ``<split>_images.txt``, else for
+    ``train`` and ``val`` the published lists of lojzezust/WaSR that wasr carries (1,299 and 26 names)."""
+    listed = root / f"{split}_images.txt"
+    if listed.is_file() or split not in PUBLISHED_SPLITS:
+        if not listed.is_file():
+            raise DatasetError(f"{listed}: split list not found")
+        return read_image_list(listed)
+    from importlib.resources import as_file, files
+
+    with as_file(files(__package__) / "splits" / f"{split}_images.txt") as path:
+        return read_image_list(path)
+
+
 class MaSTr1325:
     """``root/images/NAME.jpg``, ``masks/NAMEm.png``, ``imus/NAME.png`` (optional), split lists.
 
-    ``split``: "train" or "val" (reads ``<split>_images.txt``), a path to a list file, or
-    None for every image.  ``imu=True`` requires the horizon masks; ``context`` > 0 the
+    ``split``: "train" or "val" (reads ``<split>_images.txt``, else the published list of that
+    split: :func:`split_list`), a path to a list file, or None for every image.  ``imu=True`` requires the horizon masks; ``context`` > 0 the
     frames before each image in ``images_hist/`` (``image_hist_dir`` of a dataset file).
     """
 
@@ -143,11 +161,12 @@ class MaSTr1325:
             raise DatasetError(f"{self.root}: no imus/ folder of horizon masks; make them with `wasr horizon`")
         if split is None:
             self.names = sorted(p.stem for p in self.image_dir.glob("*.jpg"))
+        elif Path(split).suffix == ".txt":
+            if not Path(split).is_file():
+                raise DatasetError(f"{split}: split list not found")
+            self.names = read_image_list(Path(split))
         else:
-            listed = Path(split) if Path(split).suffix == ".txt" else self.root / f"{split}_images.txt"
-            if not listed.is_file():
-                raise DatasetError(f"{listed}: split list not found")
-            self.names = read_image_list(listed)
+            self.names = split_list(self.root, split)
         missing = [n for n in self.names if not (self.image_dir / f"{n}.jpg").is_file()]
         if missing:
             raise DatasetError(f"{self.image_dir}: {len(missing)} listed images are missing, e.g. {missing[0]}.jpg")

@@ -5,8 +5,9 @@
 # LEARNING_RATE 1e-6 for the backbone, 10x for the decoder's weights and BN gamma, 20x for
 # everything else of the decoder (biases, BN beta, the MetaFormer layer scales: its
 # 'weight' in name rule), poly LR_DECAY_POW 0.9 over NUM_EPOCHS 100 stepped per epoch,
-# one pass over the training set per epoch, DEVICE_BATCH_SIZE 4 per GPU, synchronised batch
-# norm, PRECISION 32, WaSR's augmentation (datasets/transforms.py: flip, shift-scale-rotate,
+# one pass over the training set per epoch, DEVICE_BATCH_SIZE 4 on one GPU (devices: 1, as the
+# published run; trainer.devices=N runs DDP with N times that batch, synchronised batch norm),
+# PRECISION 32, WaSR's augmentation (datasets/transforms.py: flip, shift-scale-rotate,
 # colour jitter with gamma, Gaussian and ISO noise), separation loss SL_LAMBDA 0.01 on layer3,
 # focal loss at the labels' scale averaged over all pixels.  (Its README's example command
 # trains 50 epochs: trainer.epochs=50.)  The published run keeps the checkpoint of the lowest
@@ -19,34 +20,52 @@ seed: 0
 output: runs/ewasr
 model:
   name: ewasr_resnet18_imu
+  imu: null
+  weights: null
   backbone_weights: imagenet
+  decoder_init: default
+  backbone_grad_steps: null
 data:
   train: {format: mastr, root: data/mastr1325, split: train}
   val: {format: mastr, root: data/mastr1325, split: val}
+  size: null
   batch_size: 4
   val_batch_size: 4
   workers: 4
+  skip_bad: false
+  samples_per_epoch: null
 augment:
   recipe: pytorch
+  ops: null
 loss:
   separation_weight: 0.01
   gamma: 2.0
   normalization: all_pixels
   l2: 0.0
 optim:
-  lr: 1.0e-6
+  lr: 1.0e-06
   decoder_lr_mult: 10
   bias_lr_mult: 20
   alpha: 0.9
   momentum: 0.9
-  weight_decay: 1.0e-6
+  weight_decay: 1.0e-06
   poly_power: 0.9
   schedule: epoch
 trainer:
   epochs: 100
+  max_steps: -1
+  max_minutes: null
   precision: 32-true
   accelerator: auto
-  devices: auto
+  devices: 1
+  num_nodes: 1
   strategy: auto
   sync_batchnorm: true
+  accumulate_batches: 1
   checkpoint_every_steps: 500
+  log_every_steps: 10
+  val_every_epochs: 1
+  progress: true
+  channels_last: false
+  checkpointing: false
+  compile: false

@@ -16,22 +16,30 @@ seed: 0
 output: runs/segnet
 model:
   name: segnet
+  imu: null
+  weights: null
   backbone_weights: imagenet
   decoder_init: xavier
+  backbone_grad_steps: null
 data:
   train: {format: mastr, root: data/mastr1325, split: train}
   val: {format: mastr, root: data/mastr1325, split: val}
+  size: null
   batch_size: 3
+  val_batch_size: 3
   workers: 4
+  skip_bad: false
   samples_per_epoch: 54325
 augment:
   recipe: paper
+  ops: null
 loss:
   separation_weight: 0.0
+  gamma: 2.0
   normalization: labelled_pixels
-  l2: 1.0e-7
+  l2: 1.0e-07
 optim:
-  lr: 1.0e-4
+  lr: 0.0001
   decoder_lr_mult: 1
   bias_lr_mult: 1
   alpha: 0.9
@@ -41,4 +49,19 @@ optim:
   schedule: step
 trainer:
   epochs: 5
+  max_steps: -1
+  max_minutes: null
+  precision: 32-true
+  accelerator: auto
+  devices: auto
+  num_nodes: 1
+  strategy: auto
+  sync_batchnorm: true
+  accumulate_batches: 1
   checkpoint_every_steps: 500
+  log_every_steps: 10
+  val_every_epochs: 1
+  progress: true
+  channels_last: false
+  checkpointing: false
+  compile: false

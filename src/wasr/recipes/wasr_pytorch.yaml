@@ -14,34 +14,52 @@ seed: 0
 output: runs/wasr_pytorch
 model:
   name: wasr_resnet101_imu
+  imu: null
+  weights: null
   backbone_weights: coco
+  decoder_init: default
+  backbone_grad_steps: null
 data:
   train: {format: mastr, root: data/mastr1325, split: train}
   val: {format: mastr, root: data/mastr1325, split: val}
+  size: null
   batch_size: 3
   val_batch_size: 3
   workers: 4
+  skip_bad: false
+  samples_per_epoch: null
 augment:
   recipe: pytorch
+  ops: null
 loss:
   separation_weight: 0.01
   gamma: 2.0
   normalization: all_pixels
   l2: 0.0
 optim:
-  lr: 1.0e-6
+  lr: 1.0e-06
   decoder_lr_mult: 10
   bias_lr_mult: 20
   alpha: 0.9
   momentum: 0.9
-  weight_decay: 1.0e-6
+  weight_decay: 1.0e-06
   poly_power: 0.9
   schedule: epoch
 trainer:
   epochs: 50
+  max_steps: -1
+  max_minutes: null
   precision: 32-true
   accelerator: auto
   devices: auto
-  strategy: auto          # ddp on several GPUs; num_nodes for several machines
+  num_nodes: 1
+  strategy: auto  # ddp on several GPUs; num_nodes for several machines
   sync_batchnorm: true
+  accumulate_batches: 1
   checkpoint_every_steps: 500
+  log_every_steps: 10
+  val_every_epochs: 1
+  progress: true
+  channels_last: false
+  checkpointing: false
+  compile: false

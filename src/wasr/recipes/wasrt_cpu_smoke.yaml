@@ -9,7 +9,10 @@ seed: 0
 output: runs/wasrt_cpu_smoke
 model:
   name: wasrt_mobilenet_v3
+  imu: null
+  weights: null
   backbone_weights: null
+  decoder_init: default
   backbone_grad_steps: 2
 data:
   train: {format: mastr, root: runs/synth-mastr-context, split: train}
@@ -18,19 +21,40 @@ data:
   batch_size: 2
   val_batch_size: 2
   workers: 0
+  skip_bad: false
+  samples_per_epoch: null
 augment:
   recipe: pytorch
+  ops: null
 loss:
   separation_weight: 0.01
+  gamma: 2.0
+  normalization: all_pixels
+  l2: 0.0
 optim:
-  lr: 1.0e-4
+  lr: 0.0001
   decoder_lr_mult: 1
   bias_lr_mult: 1
+  alpha: 0.9
+  momentum: 0.9
+  weight_decay: 1.0e-06
+  poly_power: 0.9
   schedule: step
 trainer:
   epochs: 2
+  max_steps: -1
+  max_minutes: null
   precision: 32-true
   accelerator: cpu
   devices: 1
+  num_nodes: 1
+  strategy: auto
+  sync_batchnorm: true
+  accumulate_batches: 1
   checkpoint_every_steps: 2
   log_every_steps: 1
+  val_every_epochs: 1
+  progress: true
+  channels_last: false
+  checkpointing: false
+  compile: false

@@ -9,6 +9,13 @@ against the keys of its format, so a typo or a bad value never trains silently: 
 Relative paths (data roots, list files, checkpoints) in a YAML file resolve against that
 file's folder; in a shipped recipe and in dotted overrides they resolve against the
 working directory, as ``output`` always does.
+
+Every shipped recipe states every setting (these defaults included), so none inherits a value
+it does not show.  A config that names no recipe (no ``--config``, or a YAML file of one's own)
+gets these defaults: the published PyTorch recipe's optimizer, schedule, loss and augmentation
+(``wasr_pytorch``), and must say where the encoder starts (``model.backbone_weights``):
+the published recipe starts ResNet-101 from COCO, which other encoders do not have, so no
+start is assumed for it.
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ DEFAULTS: dict = {
         "name": "wasr_resnet101_imu",
         "imu": None,  # false: the paper's WaSR_NOIMU, the no-IMU variant of the same backbone
         "weights": None,  # a checkpoint to start from (fine-tuning)
-        "backbone_weights": "imagenet",  # "imagenet", "coco" (DeepLabV3's backbone), a local file, or null
+        "backbone_weights": None,  # "imagenet", "coco" (DeepLabV3's backbone), a local file, or null; a config
+                                   # that names no recipe must give it (see the module notes)
         "decoder_init": "default",  # "xavier": the paper's Xavier init of every layer outside the encoder
         "backbone_grad_steps": None,  # temporal models: the encoder learns from the frame and this many - 1
                                       # most recent context frames; null: the model's own (WaSR-T: 2)
@@ -366,7 +374,14 @@ def load_config(source=None, overrides: list[str] = ()) -> dict:
             _merge(config, loaded)
         except InputError as e:
             raise InputError(f"{where}: {e}") from None
+    stated = source is not None and (shipped is not None or "backbone_weights" in (loaded.get("model") or {}))
     for text in overrides:
-        _merge(config, parse_override(text))
+        update = parse_override(text)
+        stated = stated or "backbone_weights" in (update.get("model") or {})
+        _merge(config, update)
+    if not stated:
+        raise InputError("model.backbone_weights: a config that names no recipe must say where the encoder starts "
+                         "(imagenet, coco, a weights file, or null for random weights); or train from a recipe "
+                         "(--config wasr_pytorch is the published one)")
     _check(config)
     return config
