@@ -86,8 +86,14 @@ def test_for_size_scales_k_and_keeps_the_distortion():
     assert small.size == (512, 384) and np.allclose(small.dist, D)
     assert small.K[0, 0] == pytest.approx(1012.5 * 512 / 1278)
     assert np.allclose(small.for_size((1278, 958)).K, K)
-    unsized = Calibration(K)
-    assert unsized.for_size((640, 480)).K is unsized.K  # no recorded size: taken as the frame's
+    with pytest.raises(CalibrationError, match="it names no image size, so it cannot be fitted to frames of 640x480"):
+        Calibration(K).for_size((640, 480))  # no recorded size: never taken as the frame's
+    with pytest.raises(CalibrationError, match=r"made for 1278x958 \(aspect 1.334\), the frame is 640x360"):
+        camera.for_size((640, 360))  # 16:9 frames: x and y would scale apart
+    exact = Calibration(K, D, (1278, 958), exact=True)
+    assert exact.for_size((1278, 958)) is exact
+    with pytest.raises(CalibrationError, match="the camera is for images of 1278x958, the frame is 639x479"):
+        exact.for_size((639, 479))  # a CameraInfo's camera is its images', never a resize
 
 
 def test_a_file_without_k_says_what_it_expected(tmp_path):

@@ -120,8 +120,9 @@ def test_a_corrupt_frame_is_named_and_earlier_masks_are_kept(tmp_path, calibrati
 
 def test_library_call_reports_progress_and_angles(tmp_path, frames):
     seen = []
-    run_ = write_horizon_masks(open_frames(frames), Calibration(np.array(K_FULL)), fixed_angles(1.0, 2.0),
-                               tmp_path / "out", progress=lambda done, total: seen.append((done, total)))
+    camera = Calibration(np.array(K_FULL), size=(1278, 958))
+    run_ = write_horizon_masks(open_frames(frames), camera, fixed_angles(1.0, 2.0), tmp_path / "out",
+                               progress=lambda done, total: seen.append((done, total)))
     assert seen == [(1, 3), (2, 3), (3, 3)]
     assert run_.frames == [("10.00", 1.0, 2.0), ("10.50", 1.0, 2.0), ("11.00", 1.0, 2.0)]
 

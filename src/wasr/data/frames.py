@@ -309,7 +309,7 @@ class Capture:
 
         if self.live:
             return None
-        seconds = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        seconds = round(capture.get(cv2.CAP_PROP_POS_MSEC) * 1000) / 1e6  # to the microsecond
         if not math.isfinite(seconds) or (last is not None and seconds <= last):
             raise ImageError(f"{self.source}, frame {index}: presentation time {seconds:.3f} s does not come after "
                              f"the previous frame's {last if last is not None else math.nan:.3f} s (broken "
