@@ -2,6 +2,7 @@
 corrupt and foreign files ignored and replaced, named backends untouched, conversions kept."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -85,10 +86,20 @@ def test_an_entry_for_another_key_in_the_right_place_is_ignored():
 
 def test_auto_measures_once_then_reuses_its_choice(tmp_path):
     weights = wasr.save_weights(wasr.build_model("wasr_resnet18"), tmp_path / "w.safetensors")
-    first = Detector("wasr_resnet18", weights, size=(64, 48))
+    said = []
+    first = Detector("wasr_resnet18", weights, size=(64, 48), notify=said.append)
     assert not first.cached_choice and first.trials
+    names = ", ".join(t.backend for t in first.trials)  # said before measuring: what, and about how long
+    assert len(said) == 1 and re.fullmatch(
+        rf"backend auto: measuring ({'|'.join(t.backend for t in first.trials)})(, \S+)* for wasr_resnet18 at 64x48 "
+        r"on this machine \(one frame timed 3 times after a warm-up; argmax agreement with float32 on 2 generated "
+        rf"frames\), about \d+ s; once: the choice is kept in {re.escape(str(backend_cache.cache_folder()))}", said[0])
+    assert sorted(said[0].split(" for ")[0].removeprefix("backend auto: measuring ").split(", ")) == sorted(
+        names.split(", "))
     assert len(list((backend_cache.cache_folder() / "backends").glob("*.json"))) == 1
-    second = Detector("wasr_resnet18", weights, size=(64, 48), probes=lambda *a: pytest.fail("measured again"))
+    second = Detector("wasr_resnet18", weights, size=(64, 48), probes=lambda *a: pytest.fail("measured again"),
+                      notify=said.append)
+    assert len(said) == 1  # a cached choice measures nothing and says nothing
     assert second.cached_choice and second.backend == first.backend and second.agreement == first.agreement
     assert [(t.backend, t.median_s, t.agreement) for t in second.trials] == [
         (t.backend, t.median_s, t.agreement) for t in first.trials]

@@ -10,7 +10,8 @@ import typer
 from ..evaluation.options import OffsetSource
 from .app import app
 from .options import (CALIB_HELP, CLOCK_OFFSET, FRAME_TIMES, IMU_LOG, IMU_UNITS, MAX_GAP, MODS_JSON, OFFSETS, PITCH,
-                      PITCH_OFFSET, ROLL, ROLL_OFFSET, SEQUENCE, SynthLayout, Units, angle_options, parse_size, progress_bar)
+                      PITCH_OFFSET, ROLL, ROLL_OFFSET, SEQUENCE, SynthLayout, Units, angle_options, parse_size)
+from .progress import progress_bar
 
 @app.command()
 def horizon(

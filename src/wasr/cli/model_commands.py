@@ -9,6 +9,7 @@ import typer
 
 from .app import app
 from .options import Runtime, parse_size
+from .progress import progress_bar
 
 @app.command()
 def models(pattern: str = typer.Argument("*", help="a model's name (its whole card), or a shell-style filter, "
@@ -69,8 +70,10 @@ def quantize(
     from ..inference.quantize import quantize_model
     from ..models.resolve import model_to_run
 
-    report = quantize_model(model_to_run(weights, model, random_weights), out, weights,
-                            parse_size(size) if size else None, frames, imu_dir, count, min_agreement, overwrite)
+    with progress_bar("quantizing: calibration") as progress:
+        report = quantize_model(model_to_run(weights, model, random_weights), out, weights,
+                                parse_size(size) if size else None, frames, imu_dir, count, min_agreement, overwrite,
+                                progress)
     typer.echo(report.summary())
     for warning in report.warnings():
         typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)

@@ -1,8 +1,7 @@
-"""What the commands share: choices, the model, camera and angle options, sizes, progress bars, help panels."""
+"""What the commands share: choices, the model, camera and angle options, sizes, help panels."""
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from enum import Enum
 
 import typer
@@ -95,20 +94,9 @@ def open_detector(name: str, weights, backend, device, size, quantized):
     from ..inference.detector import Detector
 
     detector = Detector(name, weights, backend=backend.value, device=device.value,
-                        size=parse_size(size) if size else None, quantized=quantized)
+                        size=parse_size(size) if size else None, quantized=quantized,
+                        notify=lambda text: typer.echo(text, err=True))
     if detector.trials:
         cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
         typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
     return detector
-
-
-@contextmanager
-def progress_bar(description: str):
-    """A transient progress bar; yields the ``progress(done, total)`` callback the library calls."""
-    from rich.progress import Progress
-
-    with Progress(transient=True) as bar:
-        task = bar.add_task(description, total=None)
-        yield lambda done, total: bar.update(task, completed=done, total=total or None)
-
-

@@ -12,7 +12,8 @@ from .app import app
 from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FRAME_TIMES, HOR, IMU_LOG,
                       IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
-                      Units, angle_options, open_detector, progress_bar)
+                      Units, angle_options, open_detector)
+from .progress import progress_bar
 
 
 @app.command()

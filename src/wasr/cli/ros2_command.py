@@ -11,6 +11,7 @@ from .app import app
 from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
                       QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
                       open_detector)
+from .progress import progress_bar
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
 
@@ -70,7 +71,8 @@ def ros2(
     view = f"; Foxglove live view on ws://{where}" if foxglove else ""
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){view}; Ctrl-C stops")
-    run = node.run()
+    with progress_bar(f"wasr ros2 ({node.detector.backend})") as progress:
+        run = node.run(progress=progress)
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "
                f"{sum(counts.malformed.values())} malformed messages" + (f"; recorded {record}" if record else ""))

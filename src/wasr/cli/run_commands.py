@@ -9,7 +9,8 @@ import typer
 
 from ..evaluation.options import OffsetSource, Palette, Protocol
 from .app import app
-from .options import WORKERS, progress_bar
+from .options import WORKERS
+from .progress import on_terminal, progress_bar
 
 @app.command()
 def demo(
@@ -47,7 +48,13 @@ def train(
     from ..training.trainer import planned_config, train as run_training
 
     settings = load_config(config, ctx.args)
-    lines = [planned_config(settings)] if print_config else run_training(settings, resume=resume).lines()
+    if print_config:
+        lines = [planned_config(settings)]
+    elif on_terminal() or not settings["trainer"]["progress"]:  # Lightning's bar, or none
+        lines = run_training(settings, resume=resume).lines()
+    else:
+        with progress_bar("training", "steps") as progress:
+            lines = run_training(settings, resume=resume, progress=progress).lines()
     for line in lines:
         typer.echo(line)
 

@@ -23,6 +23,9 @@ from . import backend_cache, backends, registry
 
 AGREEMENT_NEEDED = 0.995
 AGREEMENT_FRAMES = 2  # probe frames the agreement is measured on (a stateful model: after its context)
+#: What converting the network for ONNX Runtime or OpenVINO costs, in PyTorch frames at the working size (a
+#: rough figure: 3-20 on a loaded 2-core VM, wasr_resnet18_imu at 256x192 and 512x384, 2026-12-23).
+CONVERSION_FRAMES = 10
 log = logging.getLogger("wasr.inference.detector")  # the name the choice has always been logged under
 
 
@@ -103,9 +106,28 @@ def candidates(network: backends.Network) -> list[str]:
             and (bf16 or s.precision != "bf16")]
 
 
-def choose(network: backends.Network, probes=generated_probes, repeats: int = 3) -> Choice:
+def estimate(frame_s: float, names: list[str], repeats: int) -> float:
+    """Seconds that measuring ``names`` may take, roughly, when one PyTorch frame takes ``frame_s``: each
+    backend's warm-up and timed runs, the agreement runs of all but PyTorch, the conversions."""
+    converted = len({registry.SPECS[b].modules[:1] for b in names} - {()})  # a conversion per toolkit
+    others = len(names) - 1
+    return frame_s * (len(names) * (1 + repeats) + others * 2 * AGREEMENT_FRAMES + converted * CONVERSION_FRAMES)
+
+
+def announcement(network: backends.Network, names: list[str], repeats: int, seconds: float) -> str:
+    """What ``auto`` says before it measures: the backends, what it times and compares, and for about how long."""
+    w, h = network.size
+    return (f"backend auto: measuring {', '.join(names)} for {network.config.name} at {w}x{h} on this machine "
+            f"(one frame timed {repeats} times after a warm-up; argmax agreement with float32 on "
+            f"{AGREEMENT_FRAMES} generated frames), about {max(1, round(seconds))} s; once: the choice is kept in "
+            f"{backend_cache.cache_folder()}")
+
+
+def choose(network: backends.Network, probes=generated_probes, repeats: int = 3, notify=None) -> Choice:
     """The fastest of :func:`candidates` whose agreement with float32 passes on ``probes(preprocess,
-    frames)`` (see the module notes), from the cache when it was measured before under the same key."""
+    frames)`` (see the module notes), from the cache when it was measured before under the same key.
+    Before measuring, ``notify(text)`` (and the log) says what it measures and about how long it takes
+    (:func:`estimate`, from one PyTorch frame)."""
     names = candidates(network)
     key = backend_cache.choice_key(network.config.name, network.weights_digest, network.size, network.device,
                                    [f"{b} {network.int8.source(network)}" if registry.SPECS[b].precision == "int8"
@@ -116,6 +138,13 @@ def choose(network: backends.Network, probes=generated_probes, repeats: int = 3)
         log.info("backend auto chose %s (cached): %s", choice.backend, "; ".join(map(str, choice.trials)))
         return choice
     inputs = probes(network.preprocess, AGREEMENT_FRAMES)
+    if len(names) > 1:
+        torch_runner, start = network.runner("torch"), time.perf_counter()
+        torch_runner(*inputs[0])
+        text = announcement(network, names, repeats, estimate(time.perf_counter() - start, names, repeats))
+        log.info("%s", text)
+        if notify:
+            notify(text)
     timings = {b: latencies({b: network.runner(b)}, *inputs[0], repeats)[b] for b in names}
     choice = None
     trials = []

@@ -118,12 +118,13 @@ class Detector:
     time.  ``quantized``: the ``.xml`` of a quantized model that ``openvino-int8`` runs;
     ``calibration``: the frames (:class:`~.quantize.CalibrationFrame`) it is otherwise quantized on
     (None: generated scenes), to ``min_agreement`` (:func:`~.quantize.quantize_network`).
-    ``probes(preprocess, frames)``: the inputs ``auto`` times and compares the backends on.
+    ``probes(preprocess, frames)``: the inputs ``auto`` times and compares the backends on;
+    ``notify(text)``: told what ``auto`` measures and for about how long, before it starts.
     """
 
     def __init__(self, model: str = "wasr_resnet18_imu", weights=None, backend: str = "auto", device: str = "auto",
                  size: tuple[int, int] | None = None, quantized=None, calibration=None,
-                 min_agreement: float | None = None, probes=auto.generated_probes):
+                 min_agreement: float | None = None, probes=auto.generated_probes, notify=None):
         named = None if backend == "auto" else registry.spec(backend)
         self.device = _device(device, named)
         self.config = get_config(model)
@@ -134,7 +135,7 @@ class Detector:
         self.network.int8 = quantize.int8_settings(self.network, backend, quantized, calibration, min_agreement)
         if named is not None and not (named.precision == "int8" and quantized):
             registry.check(backend, self.device, self.config)
-        choice = auto.choose(self.network, probes) if named is None else auto.Choice(backend, None)
+        choice = auto.choose(self.network, probes, notify=notify) if named is None else auto.Choice(backend, None)
         self.backend, self.trials, self.agreement, self.cached_choice = (choice.backend, choice.trials,
                                                                          choice.agreement, choice.cached)
         self._state, self._sequence = None, None

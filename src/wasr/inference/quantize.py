@@ -27,6 +27,7 @@ its row in :data:`.registry.SPECS`); :func:`save_quantized` writes what was quan
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 from dataclasses import dataclass
@@ -123,18 +124,35 @@ def float_convolutions(quantized) -> list[str]:
             if op.get_type_name() == "Convolution" and op.input_value(1).get_node().get_type_name() == "Constant"]
 
 
-def quantize_network(model, inputs: list[list[np.ndarray]], min_agreement: float | None = None):
+def calibration_dataset(inputs: list, progress=None):
+    """``inputs`` as NNCF's dataset; ``progress(done, len(inputs))`` as each is read (a pass over them
+    again counts from 1)."""
+    import nncf
+
+    if progress is None:
+        return nncf.Dataset(inputs)
+    read = itertools.count()
+
+    def reported(item):
+        progress(next(read) % len(inputs) + 1, len(inputs))
+        return item
+
+    return nncf.Dataset(inputs, reported)
+
+
+def quantize_network(model, inputs: list[list[np.ndarray]], min_agreement: float | None = None, progress=None):
     """The converted network ``model`` with int8 convolutions, calibrated on ``inputs`` (each the
     network's input arrays); :func:`kept_float` stays float32.  ``min_agreement``: then the layers
     that cost most agreement are also put back to float32, one group at a time (NNCF's accuracy
     control, ranked on 8 of the inputs), until the argmax of the int8 network agrees with that of
-    the float32 one on ``inputs`` at least this much; minutes to hours (``benchmarks/README.md``)."""
+    the float32 one on ``inputs`` at least this much; minutes to hours (``benchmarks/README.md``).
+    ``progress(done, total)`` as NNCF reads the calibration inputs (:func:`calibration_dataset`)."""
     import nncf
 
     settings = {"subset_size": len(inputs), "preset": nncf.QuantizationPreset.MIXED,
                 "ignored_scope": nncf.IgnoredScope(names=kept_float(model), validate=False)}
     if min_agreement is None:
-        return nncf.quantize(model, nncf.Dataset(inputs), **settings)
+        return nncf.quantize(model, calibration_dataset(inputs, progress), **settings)
     from nncf.quantization.advanced_parameters import AdvancedAccuracyRestorerParameters
 
     reference = _compiled(model)
@@ -145,7 +163,7 @@ def quantize_network(model, inputs: list[list[np.ndarray]], min_agreement: float
         return float(np.mean(per_frame)), per_frame
 
     quantized = nncf.quantize_with_accuracy_control(
-        model, nncf.Dataset(inputs), nncf.Dataset(items, lambda item: item[0]), agreement,
+        model, calibration_dataset(inputs, progress), nncf.Dataset(items, lambda item: item[0]), agreement,
         max_drop=1.0 - min_agreement, drop_type=nncf.DropType.ABSOLUTE, **settings,
         advanced_accuracy_restorer_parameters=AdvancedAccuracyRestorerParameters(
             ranking_subset_size=min(8, len(inputs))))
@@ -249,14 +267,16 @@ def read_quantized(path, record: dict):
 @dataclass
 class Int8:
     """What ``openvino-int8`` runs for a network: the quantized model at ``path`` (its checked ``record``),
-    or one quantized on ``calibration`` (None: generated scenes) to ``min_agreement`` when first needed;
-    ``model``: the int8 OpenVINO model, once read or made."""
+    or one quantized on ``calibration`` (None: generated scenes) to ``min_agreement`` when first needed
+    (``progress(done, total)`` over the calibration frames); ``model``: the int8 OpenVINO model, once read
+    or made."""
 
     path: Path | None = None
     record: dict | None = None
     calibration: list[CalibrationFrame] | None = None
     min_agreement: float | None = None
     model: object = None
+    progress: object = None
 
     def frames(self, network: Network) -> list[CalibrationFrame]:
         """The calibration frames (generated scenes at the working size unless given)."""
@@ -278,7 +298,7 @@ class Int8:
             p = network.preprocess
             self.model = (read_quantized(self.path, self.record) if self.path else quantize_network(
                 network.openvino(), [feeds(p.arrays([f.image]), p.masks(None if f.horizon is None else [f.horizon]))
-                                     for f in self.frames(network)], self.min_agreement))
+                                     for f in self.frames(network)], self.min_agreement, self.progress))
         return self.model
 
 
@@ -359,11 +379,11 @@ class QuantizeReport:
 
 def quantize_model(model: str, out, weights=None, size: tuple[int, int] | None = None, frames=None, imu_dir=None,
                    count: int = CALIBRATION_FRAMES, min_agreement: float | None = None,
-                   overwrite: bool = False) -> QuantizeReport:
+                   overwrite: bool = False, progress=None) -> QuantizeReport:
     """``wasr quantize``: quantize ``model`` (with ``weights``; None: random) at ``size`` (None: the card's),
     calibrated on the first ``count`` images of ``frames`` (their horizon masks in ``imu_dir``; None:
     generated scenes), and write it to ``out`` (:func:`save_quantized`); a model already there is kept
-    unless ``overwrite``."""
+    unless ``overwrite``; ``progress(done, total)`` over the calibration frames."""
     config = get_config(model)
     xml = quantized_paths(out, config.name)[0]  # a bad name is refused before the (slow) work
     if not overwrite and (there := [p.name for p in quantized_paths(xml, config.name) if p.exists()]):
@@ -376,5 +396,6 @@ def quantize_model(model: str, out, weights=None, size: tuple[int, int] | None =
                    else generated_calibration(network.size, count, config.imu))
     registry.check("openvino-int8", "cpu", config)
     network.int8 = int8_settings(network, "openvino-int8", calibration=calibration, min_agreement=min_agreement)
+    network.int8.progress = progress
     xml, record = save_quantized(network, xml)
     return QuantizeReport(xml, record, config.name, network.size, len(calibration), min_agreement)

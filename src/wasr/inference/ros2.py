@@ -120,7 +120,8 @@ class Node:
         self.participant = Participant()
         self.counts = self.foxglove = None  # the run's counts and live view, once it runs
 
-    def run(self, stop: loop.StopOnSignal | None = None) -> PredictRun:
+    def run(self, stop: loop.StopOnSignal | None = None, progress=None) -> PredictRun:
+        """Run the node; ``progress(handled, None)`` after each frame."""
         from ..data.rosbag import BagWriter
         from .sinks.foxglove import Foxglove, address
         from .sinks.topics import Publish, Record
@@ -143,9 +144,13 @@ class Node:
                 done = threading.Event()
                 reporter = threading.Thread(target=self._report, args=(done,), daemon=True, name="wasr-diagnostics")
                 reporter.start()
+                def handled(count: int, total: int | None) -> None:
+                    source.counts.handled = count
+                    if progress:
+                        progress(count, total)
+
                 try:
-                    return loop.run(self.detector, source, sinks, stop, lambda count, total: setattr(
-                        source.counts, "handled", count))
+                    return loop.run(self.detector, source, sinks, stop, handled)
                 finally:
                     done.set()
                     reporter.join()

@@ -22,6 +22,7 @@ from .data import TrainingSet, WaSRData, checked, open_dataset
 from .history import MetricsHistory
 from .module import WaSRTraining, best_metric, model_name
 from .plan import Plan, plan
+from .progress import StepProgress
 from .sync_bn import synchronise_batch_norm
 
 log = logging.getLogger(__name__)
@@ -94,8 +95,9 @@ def planned_config(config: dict) -> str:
                       *(f"# {line}" for line in budget.lines())])
 
 
-def train(config: dict, resume: bool = False) -> TrainResult:
-    """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``."""
+def train(config: dict, resume: bool = False, progress=None) -> TrainResult:
+    """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``.
+    ``progress(steps done, steps planned or None)`` after each batch, in place of Lightning's bar."""
     output = Path(config["output"]).expanduser()  # relative to where the run starts
     checkpoints = output / "checkpoints"
     last = checkpoints / "last.ckpt"
@@ -120,6 +122,8 @@ def train(config: dict, resume: bool = False) -> TrainResult:
                                      save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
     if t["checkpoint_every_steps"]:
         callbacks.append(StepCheckpoint(checkpoints, t["checkpoint_every_steps"]))
+    if progress is not None:
+        callbacks.append(StepProgress(progress))
     loggers = [MetricsHistory(output / "logs", start.step if start else None)]
     try:
         import tensorboard  # noqa: F401
@@ -128,7 +132,7 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     except ImportError:
         pass
     trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
-                       enable_progress_bar=t["progress"], default_root_dir=output)
+                       enable_progress_bar=t["progress"] and progress is None, default_root_dir=output)
     if t["sync_batchnorm"] and trainer.world_size > 1:
         module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
     trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
