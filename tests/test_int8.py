@@ -1,6 +1,7 @@
 """int8 (``openvino-int8``, ``wasr quantize``): agreement with float32, auto's check, the file round trip, errors."""
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -16,6 +17,7 @@ from wasr.imageio import write_image
 from wasr.inference import backends
 from wasr.inference.auto import generated_probes, measure_agreement
 from wasr.inference.detector import Detector
+from wasr.models.described import read_facts
 from wasr.inference.quantize import (CalibrationFrame, float_convolutions, generated_calibration, quantize_network,
                                      save_quantized)
 
@@ -134,6 +136,15 @@ def test_a_quantized_file_round_trip(int8, weights, tmp_path):
     assert all(len(c["sha256"]) == 64 for c in record["calibration"])
     assert set(record["latency_s"]) == {"openvino-int8", "openvino", "torch"}
     assert not list(tmp_path.glob(".*"))  # no temporaries left
+    facts = read_facts(xml)  # the card's facts in the .xml's text, read without OpenVINO
+    assert json.loads(facts["classes"]) == ["obstacle", "water", "sky"] and json.loads(facts["std"]) == [0.229, 0.224,
+                                                                                                        0.225]
+    assert (facts["wasr_model"], facts["size"], facts["weights_sha256"]) == ("wasr_resnet18_imu", "128x96",
+                                                                             int8.weights_digest)
+    assert [i["name"] for i in json.loads(facts["inputs"])] == ["image", "imu_mask"]
+    inspected = wasr_cli("inspect", xml)
+    assert inspected.returncode == 0 and f"{xml}: wasr_resnet18_imu\n" in inspected.stdout
+    assert "  output_stride   4\n" in inspected.stdout
 
     loaded = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, quantized=xml)
     assert loaded.precision == f"int8 {record['files']['bin']}"
@@ -142,6 +153,7 @@ def test_a_quantized_file_round_trip(int8, weights, tmp_path):
 
     import openvino as ov  # the IR alone, without wasr
 
+    assert json.loads(ov.Core().read_model(str(xml)).get_rt_info(["wasr", "mean"]).astype(str)) == [0.485, 0.456, 0.406]
     x, imu = generated_probes(int8.preprocess, 1)[0]
     plain = ov.Core().compile_model(str(xml), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
     assert np.array_equal(plain([x, imu.astype(np.float32)])[0], int8.runner()(x, imu)[0])
@@ -173,8 +185,9 @@ def test_a_quantized_file_for_another_model_size_or_weights_is_refused(int8, wei
         save_quantized(int8.network, tmp_path / "q.onnx")
 
 
-def wasr_cli(*args):
-    return subprocess.run([sys.executable, "-m", "wasr", *map(str, args)], capture_output=True, text=True)
+def wasr_cli(*args, **environment):
+    return subprocess.run([sys.executable, "-m", "wasr", *map(str, args)], capture_output=True, text=True,
+                          env={**os.environ, **environment})
 
 
 def test_quantize_cli_on_a_folder_then_predict_with_the_file(weights, tmp_path):
@@ -184,8 +197,9 @@ def test_quantize_cli_on_a_folder_then_predict_with_the_file(weights, tmp_path):
     out = tmp_path / "q" / "r18.xml"
     quantize = ("quantize", "--weights", weights, "--size", "64x48", "--frames", tmp_path / "frames",
                 "--imu-dir", tmp_path / "imus", "--count", "2", "--out", out)
-    result = wasr_cli(*quantize)
+    result = wasr_cli(*quantize, WASR_PROGRESS_SECONDS="0.001")  # stderr a pipe: progress lines
     assert result.returncode == 0, result.stderr
+    assert "quantizing: calibration: done, 2 frames in " in result.stderr
     assert f"wrote {out} (+ .bin, .json): wasr_resnet18_imu at 64x48, calibrated on 2 frames" in result.stdout
     record = json.loads(out.with_suffix(".json").read_text())
     assert [c["name"] for c in record["calibration"]] == ["seq/0001.jpg", "seq/0002.jpg"]

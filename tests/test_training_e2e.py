@@ -189,9 +189,13 @@ def test_resume_without_a_checkpoint_says_so(synth, tmp_path):
 def test_mixed_precision_run_without_validation_or_imu(synth, tmp_path):
     out = tmp_path / "bf16"
     cmd = command(synth, out, "trainer.precision=bf16-mixed", "trainer.max_steps=2", "data.val.root=null",
-                  "model.imu=false", "loss.separation_weight=0")  # WaSR_NOIMU and WaSR_NOWS switches together
-    result = subprocess.run(cmd, capture_output=True, text=True)
+                  "model.imu=false", "loss.separation_weight=0",  # WaSR_NOIMU and WaSR_NOWS switches together
+                  "trainer.progress=true")  # stderr is a pipe: progress lines, not Lightning's bar
+    result = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "WASR_PROGRESS_SECONDS": "0.001"})
     assert result.returncode == 0, result.stderr[-3000:]
+    assert re.search(r"^training: [12]/2 steps", result.stderr, re.M) and "training: done, 2 steps in " in result.stderr
+    assert "it/s]" not in result.stderr  # no tqdm bar in the log
+    assert wasr.models.described.training_size(out / "final.safetensors") == (128, 96)  # the recipe's data.size
     assert all(np.isfinite(losses(out))) and len(losses(out)) == 2
     assert not (out / "best.safetensors").exists()  # no validation, no best
     model = wasr.build_model("wasr_resnet18", weights=out / "final.safetensors")

@@ -4,7 +4,7 @@ Every command parses its options, calls one library function (which checks them:
 refuses what the command refuses) and prints what it returns; every user error leaves through the
 group's one error path (:mod:`.app`)."""
 
-from . import (data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
+from . import (cache_command, data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
                run_commands)
 from .app import app
 from .options import parse_size  # noqa: F401

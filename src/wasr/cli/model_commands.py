@@ -21,9 +21,16 @@ def models(pattern: str = typer.Argument("*", help="a model's name (its whole ca
 
 
 @app.command()
-def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt or .safetensors file")) -> None:
-    """Tell which registered models a checkpoint fits, and show its metadata."""
+def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt or .safetensors file, or an "
+                                              ".onnx or OpenVINO .xml that wasr wrote")) -> None:
+    """Tell which registered models a checkpoint fits, and show its metadata; of an exported or quantized
+    model, the model card's facts it carries."""
     from ..models import inspect_checkpoint
+    from ..models.described import describe_file
+
+    if checkpoint.suffix.lower() in (".onnx", ".xml"):
+        typer.echo("\n".join(describe_file(checkpoint)))
+        return
 
     found = inspect_checkpoint(checkpoint)
     typer.echo("\n".join(found.lines()))

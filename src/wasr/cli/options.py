@@ -96,6 +96,9 @@ def open_detector(name: str, weights, backend, device, size, quantized):
     detector = Detector(name, weights, backend=backend.value, device=device.value,
                         size=parse_size(size) if size else None, quantized=quantized,
                         notify=lambda text: typer.echo(text, err=True))
+    if detector.network.trained_size:
+        w, h = detector.size
+        typer.echo(f"working size {w}x{h}: the size the weights were trained at (--size to change it)")
     if detector.trials:
         cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
         typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))

@@ -1,7 +1,6 @@
 """What ``backend="auto"`` measured, kept on disk so that the next start-up reuses it.
 
-The cache folder is ``$WASR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wasr``, else
-``~/.cache/wasr``.  It holds:
+The cache folder (:func:`.cache.cache_folder`) holds:
 
 - ``backends/<key digest>.json``: the backend ``auto`` chose and its trials, under a key of
   everything the choice depends on (:func:`choice_key`): the CPU model, its core count, the
@@ -12,12 +11,13 @@ The cache folder is ``$WASR_CACHE_DIR``, else ``$XDG_CACHE_HOME/wasr``, else
   draw's) and the working size.  A file whose key differs (a hash collision, a copied
   folder), or that cannot be read as an entry, is ignored and replaced by the next
   measurement.
-- ``converted/<key digest>.onnx`` and ``.xml``/``.bin``: the network as ONNX Runtime and
+- ``converted/<model>-<W>x<H>-<key digest>.onnx`` and ``.xml``/``.bin``: the network as ONNX Runtime and
   OpenVINO load it, for weights files (never random weights), so that a start-up on
   these backends skips the export or conversion.  Keyed by the same versions, the model,
   the weights' digest and the working size.
 
-Every file is written under a temporary name and renamed; a reader never sees half of one.
+Every file is written under a temporary name and renamed; a reader never sees half of one.  The
+entries are listed, cleared and held under a size cap by :mod:`.cache`.
 """
 
 from __future__ import annotations
@@ -31,19 +31,14 @@ from importlib import metadata
 from pathlib import Path
 
 from .. import __version__
+from . import cache
+from .cache import cache_folder
 from ..files import write_bytes_atomic
 
 log = logging.getLogger(__name__)
 PACKAGES = ("torch", "onnxruntime", "openvino")
 #: What sets the thread count of PyTorch, ONNX Runtime and OpenVINO from the environment.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def cache_folder() -> Path:
-    """Where wasr keeps what it measured and converted (see the module notes)."""
-    if os.environ.get("WASR_CACHE_DIR"):
-        return Path(os.environ["WASR_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wasr"
 
 
 def cpu_model() -> str:
@@ -107,6 +102,7 @@ def load_choice(key: dict) -> dict | None:
     if not ok:
         log.info("ignoring the backend cache file %s: not an entry for this machine and model", path)
         return None
+    cache.used(path)
     return choice
 
 
@@ -114,7 +110,9 @@ def store_choice(key: dict, backend: str, agreement: float, trials: list[dict]) 
     """Keep ``auto``'s choice under ``key`` (atomically); None when the cache folder cannot be written."""
     entry = {"key": key, "backend": backend, "agreement": agreement, "trials": trials}
     try:
-        return write_bytes_atomic(_choice_file(key), json.dumps(entry, indent=1).encode())
+        path = write_bytes_atomic(_choice_file(key), json.dumps(entry, indent=1).encode())
+        cache.added(path)
+        return path
     except OSError as e:
         log.warning("could not keep the backend choice in %s: %s", cache_folder(), e)
         return None
@@ -126,4 +124,4 @@ def converted_file(model: str, weights_digest: str | None, size: tuple[int, int]
     if weights_digest is None:
         return None
     key = {"versions": versions(), "model": model, "weights": weights_digest, "size": list(size)}
-    return cache_folder() / "converted" / f"{_digest(key)}{suffix}"
+    return cache_folder() / "converted" / f"{model}-{size[0]}x{size[1]}-{_digest(key)}{suffix}"

@@ -33,16 +33,19 @@ from pathlib import Path
 import numpy as np
 
 from ..files import sha256
+from ..models.described import training_size
 from ..models.preprocess import Preprocess
-from ..models.registry import weights_file
-from . import backend_cache, registry
+from ..models.registry import PUBLISHED, weights_file
+from . import backend_cache, cache, registry
 
 
 class Network:
     """A registered model (``config``, its card) at the working ``size`` on ``device``, as the backends
     run it: the PyTorch network built with ``weights`` on first use (None: random weights, the same
     seeded draw every time), its conversions kept in the cache for a weights file, one runner per
-    backend (:meth:`runner`).  ``int8``: what ``openvino-int8`` runs (:class:`.quantize.Int8`)."""
+    backend (:meth:`runner`).  ``int8``: what ``openvino-int8`` runs (:class:`.quantize.Int8`).  With no
+    ``size`` and weights that record the size they were trained at, that is the working size
+    (``trained_size``; else None)."""
 
     def __init__(self, config, size, device: str, weights=None):
         self.config, self.device, self.int8 = config, device, None
@@ -50,6 +53,12 @@ class Network:
         self.size = self.preprocess.size
         self._given_weights, self._net, self._digest, self._openvino = weights, None, None, None
         self.weights = Path(weights_file(config.name, weights)) if weights is not None else None
+        if str(weights) == PUBLISHED:  # downloaded now, or read from the cache: used
+            cache.added(self.weights)
+        self.trained_size = training_size(self.weights) if size is None and self.weights is not None else None
+        if self.trained_size:
+            self.preprocess = Preprocess(config, self.trained_size)
+            self.size = self.preprocess.size
         self.runners: dict = {}
 
     @property
@@ -162,17 +171,19 @@ class OnnxRuntimeBackend:
         if path is not None:
             try:
                 self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+                cache.used(path)
             except Exception:  # noqa: BLE001 -- absent or damaged: exported afresh
                 from .export import write_onnx
 
                 path.parent.mkdir(parents=True, exist_ok=True)
-                write_onnx(network.net, path, network.size)
+                write_onnx(network.net, path, network.size, weights=network.weights)
                 self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+                cache.added(path)
         else:
             from .export import write_onnx
 
             with tempfile.TemporaryDirectory() as folder:
-                written, _ = write_onnx(network.net, Path(folder) / "model.onnx", network.size)
+                written, _ = write_onnx(network.net, Path(folder) / "model.onnx", network.size, weights=network.weights)
                 self.session = ort.InferenceSession(str(written), options, providers=["CPUExecutionProvider"])
         inputs = self.session.get_inputs()
         self.names = [i.name for i in inputs]
@@ -200,7 +211,9 @@ def openvino_model(network, size: tuple[int, int], path: Path | None = None):
 
     if path is not None and path.is_file() and path.with_suffix(".bin").is_file():
         try:
-            return ov.Core().read_model(str(path))
+            model = ov.Core().read_model(str(path))
+            cache.used(path, path.with_suffix(".bin"))
+            return model
         except Exception:  # noqa: BLE001 -- damaged: converted afresh
             pass
     import torch
@@ -220,6 +233,7 @@ def openvino_model(network, size: tuple[int, int], path: Path | None = None):
             ov.save_model(model, str(temporary), compress_to_fp16=False)
             os.replace(temporary.with_suffix(".bin"), path.with_suffix(".bin"))
             os.replace(temporary, path)
+            cache.added(path)
         finally:
             temporary.unlink(missing_ok=True)
             temporary.with_suffix(".bin").unlink(missing_ok=True)

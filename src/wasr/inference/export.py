@@ -14,7 +14,9 @@ run's ``next_memory``) and ``start`` (B bool: True where a sequence starts, its
 sequence of generated frames through both.
 
 The output is a ``.onnx`` file, or ``<model>.onnx`` inside an existing folder; its folder is
-checked for writing before anything is built, and the file is written atomically.
+checked for writing before anything is built, and the file is written atomically.  It carries the
+model card's facts as metadata (:func:`wasr.models.described.facts`: classes, colours, mean/std, size
+rule, output stride, inputs, the wasr version, the weights' SHA-256), read back by ``wasr inspect``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,10 @@ import torch
 
 from ..data.synthetic import generate_scenes
 from ..errors import InputError
+from ..files import sha256
 from ..models import Preprocess, build_model
+from ..models.described import facts, training_size, write_onnx_facts
+from ..models.registry import weights_file
 
 
 @dataclass
@@ -103,13 +108,14 @@ def export_onnx(model: str, out, weights=None, size: tuple[int, int] | None = No
     """Write ``model`` (with ``weights``) as ONNX to ``out`` (see :func:`onnx_path`), check it with ONNX Runtime."""
     path = onnx_path(out, model)
     _temporary(path).unlink()  # before the (slow) build
-    return export_network(build_model(model, weights=weights), path, size, dynamic_size, opset)
+    file = weights_file(model, weights) if weights is not None else None
+    return export_network(build_model(model, weights=file), path, size, dynamic_size, opset, file)
 
 
 def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, dynamic_size: bool = False,
-               opset: int = 17) -> tuple[Path, tuple[torch.Tensor, ...]]:
-    """Export a built network (its current weights) to ``path``, atomically; return the path and
-    the example inputs it was traced with."""
+               opset: int = 17, weights=None) -> tuple[Path, tuple[torch.Tensor, ...]]:
+    """Export a built network (its current weights, from the file ``weights``; None: random) to ``path`` with
+    its card's facts as metadata, atomically; return the path and the example inputs it was traced with."""
     args = example_inputs(net, size)
     temporal = net.config.stateful
     imu = args[1] if len(args) > 1 and not temporal else None
@@ -135,6 +141,9 @@ def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, 
             warnings.simplefilter("ignore")
             torch.onnx.export(traced(net), args, str(temporary), input_names=names,
                               output_names=outputs, dynamic_axes=axes, opset_version=opset, dynamo=False)
+        traced_size = None if dynamic_size else (args[0].shape[3], args[0].shape[2])
+        write_onnx_facts(temporary, facts(net.config, sha256(weights) if weights else None, traced_size,
+                                          training_size(weights) if weights else None))
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)
@@ -142,11 +151,12 @@ def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, 
 
 
 def export_network(net: torch.nn.Module, path, size: tuple[int, int] | None = None, dynamic_size: bool = False,
-                   opset: int = 17) -> ExportReport:
-    """Export a built network (:func:`write_onnx`) and check the file with ONNX Runtime against PyTorch."""
+                   opset: int = 17, weights=None) -> ExportReport:
+    """Export a built network (:func:`write_onnx`; ``weights``: its file) and check the file with ONNX Runtime
+    against PyTorch."""
     import onnxruntime as ort
 
-    path, args = write_onnx(net, path, size, dynamic_size, opset)
+    path, args = write_onnx(net, path, size, dynamic_size, opset, weights)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     if net.config.stateful:
         onnx_logits, reference = _sequence_outputs(net, session, args, size)

@@ -11,7 +11,8 @@ the calibration frames.  The calibration frames are a user's folder
 ``backend="auto"`` scores agreement.
 
 A quantized model is written as OpenVINO IR (``X.xml`` with its weights ``X.bin``, which
-OpenVINO reads from Python, C++ and its model server) and a record ``X.json``: the model, the
+OpenVINO reads from Python, C++ and its model server; the ``.xml`` carries the model card's facts in
+its ``rt_info``, :mod:`wasr.models.described`) and a record ``X.json``: the model, the
 working size, the weights' digest, the calibration frames (names and SHA-256), the minimum
 agreement asked for, the convolutions left float32, the agreement with float32 and the latency
 measured when it was made, and the digests of the IR files.
@@ -40,6 +41,7 @@ from ..data.synthetic import generate_scenes
 from ..errors import InputError, MissingPackage
 from ..files import sha256, write_bytes_atomic
 from ..imageio import read_image, read_mask
+from ..models.described import facts, set_openvino_facts, training_size
 from ..models.registry import get_config
 from . import auto, registry
 from .backends import Network, OpenVINOBackend, feeds
@@ -346,6 +348,8 @@ def save_quantized(network: Network, out, repeats: int = 3) -> tuple[Path, dict]
               "float_convolutions": float_convolutions(int8.model),
               "agreement": auto.measure_agreement(network, "openvino-int8"), "agreement_frames": auto.AGREEMENT_FRAMES,
               "latency_s": latency, "versions": versions()}
+    set_openvino_facts(int8.model, facts(network.config, network.weights_digest, network.size,
+                                         training_size(network.weights) if network.weights else None))
     return write_quantized(int8.model, out, record)
 
 

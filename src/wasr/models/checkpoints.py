@@ -25,6 +25,7 @@ from torch import nn
 from ..errors import InputError
 from ..files import write_bytes_atomic
 from .card import ModelCard
+from .described import TRAINING_SIZE
 
 _PREFIXES = ("module.", "model.")  # DDP wrappers, the LightningModule's attribute
 _LISTED = 6  # how many keys an explanation names per kind of problem
@@ -172,8 +173,9 @@ def load_strict(module: nn.Module, state: Mapping[str, torch.Tensor], source: st
     module.load_state_dict(state, strict=True)
 
 
-def save_weights(model: nn.Module, path: str | os.PathLike) -> Path:
-    """Write ``model``'s weights and metadata as safetensors, atomically; return the path."""
+def save_weights(model: nn.Module, path: str | os.PathLike, training_size: tuple[int, int] | None = None) -> Path:
+    """Write ``model``'s weights and metadata as safetensors, atomically; return the path.  ``training_size``
+    (W, H): the size it was trained at, which inference then takes as its working size."""
     config = getattr(model, "config", None)
     if not isinstance(config, ModelCard):
         raise TypeError("save_weights needs a model made by wasr.build_model (it carries the "
@@ -182,4 +184,6 @@ def save_weights(model: nn.Module, path: str | os.PathLike) -> Path:
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     metadata = {"format": "wasr", "format_version": "1", "architecture": config.name}
     metadata.update({k: json.dumps(v) for k, v in config.metadata().items()})
+    if training_size is not None:
+        metadata[TRAINING_SIZE] = json.dumps([int(v) for v in training_size])
     return write_bytes_atomic(path, save(state, metadata=metadata))

@@ -1,4 +1,5 @@
-"""Published weights: downloaded once into torch hub's cache and checked before they are used.
+"""Published weights: downloaded once into torch hub's cache and checked before they are used (an entry of
+:mod:`wasr.inference.cache`, listed, cleared and capped with the rest).
 
 ``build_model(name, weights="published")`` loads the weights the card names.  The file is
 kept as ``$TORCH_HOME/hub/checkpoints/<file name>`` (``torch.hub.get_dir()``) and reused;

@@ -139,9 +139,10 @@ def train(config: dict, resume: bool = False, progress=None) -> TrainResult:
 
     final = best = None
     if trainer.is_global_zero:
-        final = save_weights(module.model, output / "final.safetensors")
+        trained_at = Preprocess(card, config["data"]["size"]).size
+        final = save_weights(module.model, output / "final.safetensors", trained_at)
         best_path = next((c.best_model_path for c in callbacks if c.monitor and c.best_model_path), None)
         if best_path:
-            best = save_weights(build_model(module.name, weights=best_path), output / "best.safetensors")
+            best = save_weights(build_model(module.name, weights=best_path), output / "best.safetensors", trained_at)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     return TrainResult(output, final, best, last if last.is_file() else None, metrics, trainer.global_step)
