@@ -295,6 +295,7 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
         assert process.stdout.readline().startswith("wasr ros2: wasr_resnet18 (torch) on /camera/image_raw")
         started = time.monotonic()
         process.send_signal(signal.SIGINT)
+        progress = process.stdout.readline()  # stderr (here in stdout) is no terminal: a progress line as it ends
         summary = process.stdout.readline()  # after the node stopped: outputs final, participant gone
         stopped = time.monotonic() - started
         code = process.wait(timeout=10)
@@ -305,6 +306,7 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
         peer.participant.close()
     assert code in (0, 130) and stopped < 2.0, (code, stopped)
     assert ended < 4.0  # the interpreter's teardown (PyTorch's) adds 0.5 to 1 s; more on a loaded machine
+    assert progress.startswith("wasr ros2 (torch): done, 1 frames in ")
     assert summary.startswith("1 frames in, 1 out, 0 dropped")
     bag = Bag(record)
     assert bag.counts["/camera/image_raw"] == 1 and bag.counts["/wasr/labels"] == 1

@@ -18,6 +18,7 @@ from safetensors.torch import load_file
 import wasr
 from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
+from wasr.models.described import training_size
 from planted import plant
 
 CONFIG = "cpu_smoke"  # the recipe shipped with wasr
@@ -195,7 +196,7 @@ def test_mixed_precision_run_without_validation_or_imu(synth, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert re.search(r"^training: [12]/2 steps", result.stderr, re.M) and "training: done, 2 steps in " in result.stderr
     assert "it/s]" not in result.stderr  # no tqdm bar in the log
-    assert wasr.models.described.training_size(out / "final.safetensors") == (128, 96)  # the recipe's data.size
+    assert training_size(out / "final.safetensors") == (128, 96)  # the recipe's data.size
     assert all(np.isfinite(losses(out))) and len(losses(out)) == 2
     assert not (out / "best.safetensors").exists()  # no validation, no best
     model = wasr.build_model("wasr_resnet18", weights=out / "final.safetensors")

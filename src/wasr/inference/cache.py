@@ -78,7 +78,12 @@ class Entry:
     used: float = 0.0  # when it was last used (read or written), when listed
 
     def __post_init__(self):
-        found = [p.stat() for p in self.files if p.is_file()]
+        found = []
+        for path in self.files:
+            try:
+                found.append(path.stat())
+            except OSError:  # absent, or removed by another run meanwhile
+                pass
         self.size = sum(s.st_size for s in found)
         self.used = max((s.st_mtime for s in found), default=0.0)
 

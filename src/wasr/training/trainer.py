@@ -122,8 +122,6 @@ def train(config: dict, resume: bool = False, progress=None) -> TrainResult:
                                      save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
     if t["checkpoint_every_steps"]:
         callbacks.append(StepCheckpoint(checkpoints, t["checkpoint_every_steps"]))
-    if progress is not None:
-        callbacks.append(StepProgress(progress))
     loggers = [MetricsHistory(output / "logs", start.step if start else None)]
     try:
         import tensorboard  # noqa: F401
@@ -131,7 +129,8 @@ def train(config: dict, resume: bool = False, progress=None) -> TrainResult:
         loggers.append(L.pytorch.loggers.TensorBoardLogger(output, name="tensorboard", version=""))
     except ImportError:
         pass
-    trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
+    shown = [StepProgress(progress)] if progress is not None else []
+    trainer = _trainer(config, callbacks=list(callbacks) + shown, logger=loggers, plugins=[AtomicCheckpointIO()],
                        enable_progress_bar=t["progress"] and progress is None, default_root_dir=output)
     if t["sync_batchnorm"] and trainer.world_size > 1:
         module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
