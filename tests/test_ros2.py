@@ -332,6 +332,7 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
         assert process.stdout.readline().startswith("wasr ros2: wasr_resnet18 (torch) on /camera/image_raw")
         started = time.monotonic()
         process.send_signal(signal.SIGINT)
+        progress = process.stdout.readline()  # stderr (here in stdout) is no terminal: a progress line as it ends
         summary = process.stdout.readline()  # after the node stopped: outputs final, participant gone
         stopped = time.monotonic() - started
         code = process.wait(timeout=10)
@@ -341,6 +342,7 @@ def test_cli_node_sigint_diagnostics_and_record(tmp_path, loopback):
             process.kill()
         peer.participant.close()
     assert code in (0, 130) and stopped < 2.0 and ended < 2.0, (code, stopped, ended)  # the process gone too
+    assert progress.startswith("wasr ros2 (torch): done, 1 frames in ")
     assert summary.startswith("1 frames in, 1 out, 0 dropped")
     bag = Bag(record)
     assert bag.counts["/camera/image_raw"] == 1 and bag.counts["/wasr/labels"] == 1

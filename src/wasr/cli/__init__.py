@@ -8,7 +8,7 @@ import logging
 import os
 import sys
 
-from . import (data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
+from . import (cache_command, data_commands, model_commands, predict_command, ros2_command,  # noqa: F401 -- the commands register
                run_commands)
 from .app import EXIT_AT_ONCE, app
 from .options import parse_size  # noqa: F401

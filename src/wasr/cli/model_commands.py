@@ -9,6 +9,7 @@ import typer
 
 from .app import app
 from .options import Runtime, parse_size
+from .progress import progress_bar
 
 @app.command()
 def models(pattern: str = typer.Argument("*", help="a model's name (its whole card), or a shell-style filter, "
@@ -20,9 +21,16 @@ def models(pattern: str = typer.Argument("*", help="a model's name (its whole ca
 
 
 @app.command()
-def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt or .safetensors file")) -> None:
-    """Tell which registered models a checkpoint fits, and show its metadata."""
+def inspect(checkpoint: Path = typer.Argument(..., help="a .pth, Lightning .ckpt or .safetensors file, or an "
+                                              ".onnx or OpenVINO .xml that wasr wrote")) -> None:
+    """Tell which registered models a checkpoint fits, and show its metadata; of an exported or quantized
+    model, the model card's facts it carries."""
     from ..models import inspect_checkpoint
+    from ..models.described import describe_file
+
+    if checkpoint.suffix.lower() in (".onnx", ".xml"):
+        typer.echo("\n".join(describe_file(checkpoint)))
+        return
 
     found = inspect_checkpoint(checkpoint)
     typer.echo("\n".join(found.lines()))
@@ -72,8 +80,10 @@ def quantize(
     from ..inference.quantize import quantize_model
     from ..models.resolve import model_to_run
 
-    report = quantize_model(model_to_run(weights, model, random_weights), out, weights,
-                            parse_size(size) if size else None, frames, imu_dir, count, min_agreement, overwrite)
+    with progress_bar("quantizing: calibration") as progress:
+        report = quantize_model(model_to_run(weights, model, random_weights), out, weights,
+                                parse_size(size) if size else None, frames, imu_dir, count, min_agreement, overwrite,
+                                progress)
     typer.echo(report.summary())
     for warning in report.warnings():
         typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)

@@ -1,8 +1,7 @@
-"""What the commands share: choices, the model, camera and angle options, sizes, progress bars, help panels."""
+"""What the commands share: choices, the model, camera and angle options, sizes, help panels."""
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from enum import Enum
 
 import typer
@@ -99,7 +98,11 @@ def open_detector(name: str, weights, backend, device, size, quantized):
     from ..inference.detector import Detector
 
     detector = Detector(name, weights, backend=backend.value, device=device.value,
-                        size=parse_size(size) if size else None, quantized=quantized)
+                        size=parse_size(size) if size else None, quantized=quantized,
+                        notify=lambda text: typer.echo(text, err=True))
+    if detector.network.trained_size:
+        w, h = detector.size
+        typer.echo(f"working size {w}x{h}: the size the weights were trained at (--size to change it)")
     if detector.trials:
         cached = " (cached: measured earlier on this machine)" if detector.cached_choice else ""
         typer.echo(f"backend auto chose {detector.backend}{cached}: " + "; ".join(map(str, detector.trials)))
@@ -114,20 +117,3 @@ def live_view(foxglove: str | None) -> str:
 
     host, port = address(foxglove)
     return f"; Foxglove live view on ws://{host}:{port}" if port else f"; Foxglove live view on {host}, a free port"
-
-
-@contextmanager
-def progress_bar(description: str):
-    """A transient progress bar; yields the ``progress(done, total, frames_per_s=None)`` callback the library calls."""
-    from rich.progress import Progress
-
-    with Progress(transient=True) as bar:
-        task = bar.add_task(description, total=None)
-
-        def progress(done, total, rate=None):
-            note = f" ({rate:.1f} frames/s)" if rate else ""
-            bar.update(task, completed=done, total=total or None, description=description + note)
-
-        yield progress
-
-

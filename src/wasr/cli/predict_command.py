@@ -12,7 +12,8 @@ from .app import app
 from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, FRAME_TIMES, HOR, IMU_LOG,
                       IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
-                      Units, angle_options, live_view, open_detector, parse_size, progress_bar)
+                      Units, angle_options, live_view, open_detector, parse_size)
+from .progress import progress_bar
 
 
 @app.command()
@@ -109,7 +110,7 @@ def predict(
                              "--shard-frames")
         detector = DetectorOptions(name, weights, backend.value, device.value, parse_size(size) if size else None,
                                    str(quantized) if quantized else None)
-        with progress_bar("predicting sources" + (f" on Ray ({workers} workers)" if ray else "")) as progress:
+        with progress_bar("predicting" + (f" on Ray ({workers} workers)" if ray else ""), "sources") as progress:
             many = predict_many(sources, out, detector, ray=ray, workers=workers, threads=worker_threads,
                                 shard_frames=shard_frames, progress=progress, **options)
         _finish(*many.summary())

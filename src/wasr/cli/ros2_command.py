@@ -12,6 +12,7 @@ from .app import EXIT_AT_ONCE, app
 from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
                       QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
                       _choices, live_view, open_detector)
+from .progress import progress_bar
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
 Pacing = _choices("Pacing", PACINGS)
@@ -72,7 +73,8 @@ def ros2(
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){live_view(foxglove)}; Ctrl-C stops")
-    run = node.run()
+    with progress_bar(f"wasr ros2 ({node.detector.backend})") as progress:
+        run = node.run(progress=progress)
     EXIT_AT_ONCE.set()  # the node closed its outputs and left the domain
     counts = node.counts
     typer.echo(f"{counts.received} frames in, {counts.published} out, {counts.dropped} dropped, "

@@ -22,6 +22,7 @@ from .data import TrainingSet, WaSRData, checked, open_dataset
 from .history import MetricsHistory
 from .module import WaSRTraining, best_metric, model_name
 from .plan import Plan, plan
+from .progress import StepProgress
 from .sync_bn import synchronise_batch_norm
 
 log = logging.getLogger(__name__)
@@ -94,8 +95,9 @@ def planned_config(config: dict) -> str:
                       *(f"# {line}" for line in budget.lines())])
 
 
-def train(config: dict, resume: bool = False) -> TrainResult:
-    """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``."""
+def train(config: dict, resume: bool = False, progress=None) -> TrainResult:
+    """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``.
+    ``progress(steps done, steps planned or None)`` after each batch, in place of Lightning's bar."""
     output = Path(config["output"]).expanduser()  # relative to where the run starts
     checkpoints = output / "checkpoints"
     last = checkpoints / "last.ckpt"
@@ -127,17 +129,19 @@ def train(config: dict, resume: bool = False) -> TrainResult:
         loggers.append(L.pytorch.loggers.TensorBoardLogger(output, name="tensorboard", version=""))
     except ImportError:
         pass
-    trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
-                       enable_progress_bar=t["progress"], default_root_dir=output)
+    shown = [StepProgress(progress)] if progress is not None else []
+    trainer = _trainer(config, callbacks=list(callbacks) + shown, logger=loggers, plugins=[AtomicCheckpointIO()],
+                       enable_progress_bar=t["progress"] and progress is None, default_root_dir=output)
     if t["sync_batchnorm"] and trainer.world_size > 1:
         module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
     trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
 
     final = best = None
     if trainer.is_global_zero:
-        final = save_weights(module.model, output / "final.safetensors")
+        trained_at = Preprocess(card, config["data"]["size"]).size
+        final = save_weights(module.model, output / "final.safetensors", trained_at)
         best_path = next((c.best_model_path for c in callbacks if c.monitor and c.best_model_path), None)
         if best_path:
-            best = save_weights(build_model(module.name, weights=best_path), output / "best.safetensors")
+            best = save_weights(build_model(module.name, weights=best_path), output / "best.safetensors", trained_at)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     return TrainResult(output, final, best, last if last.is_file() else None, metrics, trainer.global_step)
