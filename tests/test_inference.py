@@ -259,10 +259,10 @@ def test_predict_takes_horizons_from_an_imu_log(tmp_path):
     frames = tmp_path / "frames"  # the same frames as images named by their time in seconds
     for frame in wasr.data.frames.open_frames(video):
         write_image(frames / f"{frame.time:.1f}.png", frame.image)
-    result = run_predict(frames, "--out", tmp_path / "images", *common)
+    result = run_predict(frames, "--out", tmp_path / "images", *common, "--frame-times", "names")
     assert result.returncode == 0, result.stderr
     assert len(list((tmp_path / "images").glob("*.png"))) == 3
-    late = run_predict(frames, "--out", tmp_path / "late", *common, "--clock-offset", 1000)
+    late = run_predict(frames, "--out", tmp_path / "late", *common, "--frame-times", "names", "--clock-offset", 1000)
     assert late.returncode == 1 and late.stderr.count("outside the IMU log") == 3
     no_camera = run_predict(frames, "--out", tmp_path / "x", *common[:4], "--imu-log", tmp_path / "run_imu.csv")
     assert no_camera.returncode == 2 and "give --calib" in no_camera.stderr

@@ -60,6 +60,7 @@ def ros2(
     Segments the newest image of --image-topic (older ones are dropped, never queued) and publishes
     /wasr/labels, /wasr/overlay/compressed, /wasr/obstacles, /wasr/water_edge and /diagnostics.
     """
+    from ..data import dds
     from ..inference.ros2 import Node, NodeSpec
     from ..models import get_config
     from ..models.resolve import model_to_run
@@ -70,6 +71,7 @@ def ros2(
                                  frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames,
                                  edge_tolerance=edge_tolerance, pacing=pacing.value)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
+    dds.require()  # so is a missing binding
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
     typer.echo(f"wasr ros2: {name} ({node.detector.backend}) on {image_topic}, publishing under /{namespace} "
                f"(domain {node.participant.domain_id}){live_view(foxglove)}; Ctrl-C stops")

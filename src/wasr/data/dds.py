@@ -30,6 +30,11 @@ log = logging.getLogger(__name__)
 _EXTRA = "install the ros extra: pip install 'wasr[ros]'"
 
 
+def require() -> None:
+    """Refuse, naming the extra to install, when Cyclone DDS's binding is missing (before a model is built)."""
+    _idl()
+
+
 def _idl():
     try:
         import cyclonedds.idl as idl

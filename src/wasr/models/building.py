@@ -103,11 +103,14 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
-        path = weights_file(name, weights)
+        from .hub import cache_path
+
+        path = weights_file(name, weights)  # a caller may have resolved "published" to the download already
+        published = str(weights) == PUBLISHED or (config.weights is not None and Path(path) == cache_path(config))
         try:
-            load_weights(model, path, dtypes=str(weights) == PUBLISHED and config.weights.sha256 is None)
+            load_weights(model, path, dtypes=published and config.weights.sha256 is None)
         except CheckpointError as e:
-            if str(weights) != PUBLISHED:
+            if not published:
                 raise
             Path(path).unlink(missing_ok=True)  # our own download, cut short or damaged: never used again
             raise CheckpointError(f"{e}; it was the cached download of {name}'s published weights and is now "
