@@ -28,7 +28,8 @@ class Images(FrameSource):
         self.origin, self.total = self.files.source, len(self.files)
         self.settings = {"palette": spec.palette, "overlay": spec.overlay, "horizon": horizon,
                          **selection(spec.selection, spec.frame_times)}
-        self.outputs = ["masks", "detections"] + (["overlays"] if spec.overlay else [])
+        # detections last: a frame's line in detections.jsonl means its mask and overlay are written
+        self.outputs = ["masks"] + (["overlays"] if spec.overlay else []) + ["detections"]
 
     def __iter__(self):
         for position in range(self.total):
