@@ -5,7 +5,12 @@ whose outputs were recorded before the one-loop redesign (issue 24, main at a60a
 Inputs (``tests/data/golden/inputs``, made by ``wasr synth`` at 160x120 and kept as files, so that a
 change of the generator does not move them): a MaSTr1325 folder with horizon masks, a video with
 its calibration, a ROS 2 bag with Image, CameraInfo and Imu, and a MODS folder of two sequences.
-Every run uses seeded random weights at a 128x96 working size, so the frames are resized both ways.
+Every run uses seeded random weights at a 128x96 working size, so the frames are resized both ways, and
+``--edge-tolerance 0`` (the water edge a vertex per column, as recorded).
+
+Issue 27 added to the records what the code before it did not write; those fields alone were added to the
+golden files, from a run whose every other field matched them: each obstacle's ``confidence``, and a bag
+frame's ``index`` (its ``frame`` became the text ``00012``, as a video's).
 
 What is compared (:func:`outputs`): each frame's mask as class ids (a bag's ``/wasr/labels``
 decoded), and each frame's detections.jsonl record without ``input_stamp`` (file times).
@@ -23,7 +28,8 @@ import numpy as np
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 INPUTS = GOLDEN / "inputs"
-RANDOM = ["--random-weights", "--backend", "torch", "--size", "128x96"]
+# The water edge as the golden files hold it, a vertex per column (the default simplifies it since issue 27).
+RANDOM = ["--random-weights", "--backend", "torch", "--size", "128x96", "--edge-tolerance", "0"]
 BAG_TOPICS = ["--image-topic", "/camera/image_raw", "--imu-topic", "/imu/data",
               "--camera-info-topic", "/camera/camera_info"]
 

@@ -17,7 +17,7 @@ from golden_cases import CASES, load, outputs, run
 def _mask_key(case: str, record: dict) -> str:
     """The mask a detections.jsonl record belongs to (see golden_cases.outputs)."""
     if case.startswith("bag"):
-        return f"synthetic.wasr.mcap/{record['frame']:05d}"
+        return f"synthetic.wasr.mcap/{record['frame']}"
     return f"{record['sequence']}/{record['frame']}" if case.startswith("video") else record["frame"]
 
 

@@ -194,7 +194,10 @@ def test_the_water_edge_is_simplified_per_run_of_columns_and_its_ranges_follow()
 
 
 def test_predict_simplifies_the_water_edge_of_every_record_and_names_the_tolerance(detector, frames, tmp_path):
-    full = predict(detector, PredictSpec(frames, tmp_path / "full"))
+    from wasr.postprocess import EDGE_TOLERANCE
+
+    assert PredictSpec(frames, tmp_path / "x").edge_tolerance == EDGE_TOLERANCE == 1.0  # the default simplifies
+    full = predict(detector, PredictSpec(frames, tmp_path / "full", edge_tolerance=0.0))
     simple = predict(detector, PredictSpec(frames, tmp_path / "simple", edge_tolerance=2.0))
     assert full.written == simple.written == 3
 

@@ -104,7 +104,8 @@ def test_predict_writes_a_bag_of_results_with_the_inputs_headers(synthetic, tmp_
         assert [record.log_time for _, record, _ in found] == stamps, topic
         assert {m.header.frame_id for _, _, m in found} == {"camera_optical_frame"}
     records = [json.loads(line) for line in (out / "detections.jsonl").read_text().splitlines()]
-    assert [r["stamp"] for r in records] == stamps and [r["frame"] for r in records] == list(range(FRAMES))
+    assert [r["stamp"] for r in records] == stamps and [r["index"] for r in records] == list(range(FRAMES))
+    assert [r["frame"] for r in records] == [f"{i:05d}" for i in range(FRAMES)]  # text, as for images and videos
     assert [r["time"] for r in records] == [s / 1e9 for s in stamps]
     for record, mask, overlay, obstacles, edge in zip(records, *([m for _, _, m in messages[TOPICS[k]]] for k in
                                                                   ("labels", "overlay", "obstacles", "water_edge"))):
@@ -114,6 +115,8 @@ def test_predict_writes_a_bag_of_results_with_the_inputs_headers(synthetic, tmp_
         boxes = [[d.bbox.center.position.x - d.bbox.size_x / 2, d.bbox.center.position.y - d.bbox.size_y / 2,
                   d.bbox.size_x, d.bbox.size_y] for d in obstacles.detections]
         assert np.allclose(boxes, [o["bbox"] for o in record["obstacles"]]) if boxes else not record["obstacles"]
+        assert [d.results[0].hypothesis.score for d in obstacles.detections] == [
+            o["confidence"] for o in record["obstacles"]]
         assert [[p.x, p.y] for p in edge.polygon.points] == record["water_edge"]
 
     again = predict(path, out, "--imu-topic", ROSBAG_TOPICS["imu"], "--camera-info-topic",
@@ -250,7 +253,7 @@ def test_stride_max_frames_and_clock_offset_apply_to_a_bag(synthetic, tmp_path):
     result = predict(path, tmp_path / "out", *horizons, "--stride", 2)
     assert result.exit_code == 0 and "wrote 2 frames" in result.output, result.output
     lines = [json.loads(line) for line in (tmp_path / "out" / "detections.jsonl").open()]
-    assert [r["frame"] for r in lines] == [0, 2]
+    assert [(r["frame"], r["index"]) for r in lines] == [("00000", 0), ("00002", 2)]
     assert Bag(tmp_path / "out" / "synthetic.wasr.mcap").counts == {topic: 2 for topic in TYPES}
     settings = json.loads((tmp_path / "out" / ".wasr-outputs.json").read_text())["settings"]
     assert settings["stride"] == 2 and "max_frames" not in settings and "clock_offset" not in settings

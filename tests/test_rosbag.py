@@ -322,7 +322,8 @@ def test_camera_info_that_cannot_be_used_is_refused(tmp_path):
 
 # -- WaSR's results as messages --------------------------------------------------------------------
 def test_obstacles_carry_their_range_and_bearing_as_the_pose_of_their_result():
-    scene = {"obstacles": [{"bbox": [10, 20, 6, 4], "range_m": 20.0, "bearing_deg": 30.0, "range_error_m": 0.5},
+    scene = {"obstacles": [{"bbox": [10, 20, 6, 4], "range_m": 20.0, "bearing_deg": 30.0, "range_error_m": 0.5,
+                            "confidence": 0.75},
                            {"bbox": [1, 2, 3, 4], "range_m": None, "bearing_deg": None, "range_error_m": None},
                            {"bbox": [0, 0, 2, 2]}],
              "water_edge": [[0.0, 30.0], [1.0, 29.0]], "edge_distance_m": [80.5, None]}
@@ -333,10 +334,11 @@ def test_obstacles_carry_their_range_and_bearing_as_the_pose_of_their_result():
                              "size_y": 4.0}
     assert first["id"] == "0" and first["header"] == header
     result = first["results"][0]
-    assert result["hypothesis"] == {"class_id": "obstacle", "score": 1.0}
+    assert result["hypothesis"] == {"class_id": "obstacle", "score": 0.75}  # the obstacle's confidence
     position = result["pose"]["pose"]["position"]
     assert math.isclose(position["x"], 20 * math.cos(math.radians(30))) and math.isclose(position["y"], -10.0)
     assert result["pose"]["covariance"][0] == result["pose"]["covariance"][7] == 0.25
+    assert plain["results"][0]["hypothesis"]["score"] == 1.0  # a scene without confidences
     for other in (unknown, plain):
         assert other["results"][0]["pose"]["covariance"][0] == -1.0
         assert other["results"][0]["pose"]["pose"]["position"] == {"x": 0.0, "y": 0.0, "z": 0.0}

@@ -211,7 +211,7 @@ def test_the_stop_signal_stops_a_bag_and_a_mods_run_cleanly(tmp_path):
     run = predict(detector, PredictSpec(bag, tmp_path / "b", bag=options), progress=interrupt_after_two)
     assert run.interrupted and run.written == 2
     assert Bag(tmp_path / "b" / "run.wasr.mcap").counts["/wasr/labels"] == 2  # finalised with the frames done
-    assert [r["frame"] for r in lines(tmp_path / "b" / "detections.jsonl")] == [0, 1]
+    assert [(r["frame"], r["index"]) for r in lines(tmp_path / "b" / "detections.jsonl")] == [("00000", 0), ("00001", 1)]
     assert not json.loads((tmp_path / "b" / MANIFEST).read_text())["complete"]
     assert signal.getsignal(signal.SIGINT) is before
     redo = predict(detector, PredictSpec(bag, tmp_path / "b", bag=options))

@@ -27,12 +27,15 @@ from .geometry.ranging import WaterPlane, bottom_profile, output_pixels, water_c
 from .masks import diagonal_fill, largest_component, top_rows
 
 OBSTACLE, WATER, SKY = 0, 1, 2
+EDGE_TOLERANCE = 1.0  # pixels: the water edge of every prediction output (jsonl, bags, topics) unless told
+MIN_AREA = 25.0  # output pixels: smaller obstacle boxes are dropped
 
 
 @dataclass
 class Obstacle:
     """A detection: box [x, y, w, h] in output pixels, its area, its pixel count and its water
-    contact [x, y] in output pixels; in metres (None: not known, or the contact is at or above
+    contact [x, y] in output pixels; its ``confidence`` (the mean obstacle probability over the box,
+    once :meth:`Scene.score` gave it); in metres (None: not known, or the contact is at or above
     the horizon) once the scene is located (:meth:`Scene.locate`)."""
 
     bbox: list[float]
@@ -40,6 +43,7 @@ class Obstacle:
     pixels: int
     parts: int = 1
     contact: list[float] | None = None
+    confidence: float | None = None
     range_m: float | None = None
     bearing_deg: float | None = None
     range_error_m: float | None = None
@@ -51,6 +55,8 @@ class Obstacle:
                   "parts": self.parts}
         if self.contact is not None:
             record["contact"] = self.contact
+        if self.confidence is not None:
+            record["confidence"] = round(self.confidence, 4)
         if located:
             record |= {"range_m": _rounded(self.range_m), "bearing_deg": _rounded(self.bearing_deg),
                        "range_error_m": _rounded(self.range_error_m)}
@@ -104,6 +110,23 @@ class Scene:
         if located:
             record["edge_distance_m"] = [_rounded(self.edge_distance_m[i]) for i in kept]
         return record
+
+    def score(self, obstacle_probability: np.ndarray) -> "Scene":
+        """Give each obstacle its ``confidence``: the mean of ``obstacle_probability`` (the label map's size)
+        over its box's pixels (the box in output pixels, scaled back).  Returns the scene itself."""
+        if self.obstacles:
+            import cv2
+
+            h, w = obstacle_probability.shape
+            sums = cv2.integral(np.ascontiguousarray(obstacle_probability, np.float64))
+            sx, sy = self.scale
+            for o in self.obstacles:
+                x0, y0 = min(int(round(o.bbox[0] / sx)), w - 1), min(int(round(o.bbox[1] / sy)), h - 1)
+                x1 = min(max(int(round((o.bbox[0] + o.bbox[2]) / sx)), x0 + 1), w)
+                y1 = min(max(int(round((o.bbox[1] + o.bbox[3]) / sy)), y0 + 1), h)
+                total = sums[y1, x1] - sums[y0, x1] - sums[y1, x0] + sums[y0, x0]
+                o.confidence = float(total / ((x1 - x0) * (y1 - y0)))
+        return self
 
     def locate(self, plane: WaterPlane) -> "Scene":
         """Fill in the metres: each obstacle's contact, found again across the horizon toward the
@@ -254,7 +277,7 @@ def merge_boxes(boxes: np.ndarray, max_distance: float = 1.0) -> list[tuple[np.n
     return merged
 
 
-def postprocess(labels: np.ndarray, output_size: tuple[int, int] | None = None, min_area: float = 25.0,
+def postprocess(labels: np.ndarray, output_size: tuple[int, int] | None = None, min_area: float = MIN_AREA,
                 merge: bool = True) -> Scene:
     """Water region, water edge and obstacles of a label map (0 obstacle, 1 water, 2 sky).
 

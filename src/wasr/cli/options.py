@@ -7,6 +7,7 @@ from enum import Enum
 
 import typer
 
+from .. import postprocess
 from ..data import SYNTH_LAYOUTS
 from ..errors import InputError
 from ..evaluation.options import OffsetSource
@@ -65,8 +66,11 @@ _ROTATION = ("quaternion x,y,z,w of the IMU frame in the camera's body frame (x 
 IMU_ROTATION = typer.Option("0,0,0,1", help=f"bag: {_ROTATION}", rich_help_panel=BAG)
 TOPIC_IMU_ROTATION = typer.Option("0,0,0,1", help=_ROTATION, rich_help_panel=HOR)
 
-EDGE_TOLERANCE = typer.Option(0.0, help="simplify the water edge in detections.jsonl, bags and topics to this many "
-                              "pixels (Douglas-Peucker; 0: a vertex per column)", rich_help_panel=OUT)
+EDGE_TOLERANCE = typer.Option(postprocess.EDGE_TOLERANCE, help="simplify the water edge in detections.jsonl, bags "
+                              "and topics to this many pixels (Douglas-Peucker; 0: a vertex per column)",
+                              rich_help_panel=OUT)
+MIN_AREA = typer.Option(postprocess.MIN_AREA, help="drop obstacle boxes smaller than this many pixels (their area "
+                        "in frame pixels)", rich_help_panel=OUT)
 WORKERS = typer.Option(2, min=1, help="processes scoring frames in parallel")  # of `wasr demo` and `wasr evaluate`
 
 

@@ -10,7 +10,7 @@ import typer
 from ..evaluation.options import OffsetSource
 from .app import app
 from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FRAME_TIMES, HOR, IMU_LOG,
-                      IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
+                      IMU_ROTATION, IMU_UNITS, MAX_GAP, MIN_AREA, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
                       Units, angle_options, open_detector, progress_bar)
 
@@ -60,6 +60,10 @@ def predict(
     masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)",
                                rich_help_panel=OUT),
     edge_tolerance: float = EDGE_TOLERANCE,
+    min_area: float = MIN_AREA,
+    coco: Optional[Path] = typer.Option(None, help="also write the obstacles to this COCO file (images, categories "
+                                        "and annotations with a score), whole at the end of the run",
+                                        rich_help_panel=OUT),
     image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic",
                                               rich_help_panel=BAG),
     imu_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Imu topic (horizons from its "
@@ -90,7 +94,7 @@ def predict(
                              roll_offset, pitch_offset, offsets), image_topic=image_topic, imu_topic=imu_topic,
         camera_info_topic=camera_info_topic, imu_rotation=imu_rotation, stride=stride, max_frames=max_frames,
         palette=palette.value, overlay=overlay, masks=masks, layout=source_layout.value, overwrite=overwrite,
-        max_pixels=max_pixels, edge_tolerance=edge_tolerance)
+        max_pixels=max_pixels, edge_tolerance=edge_tolerance, min_area=min_area, coco=coco)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
     detector = open_detector(name, weights, backend, device, size, quantized)
     with progress_bar(f"predicting ({detector.backend})" + (", Ctrl-C stops" if opened.live else "")) as progress:

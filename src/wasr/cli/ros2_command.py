@@ -8,8 +8,8 @@ from typing import Optional
 import typer
 
 from .app import app
-from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
-                      QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
+from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, HOR, MAX_GAP, MIN_AREA, MODEL,
+                      PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
                       open_detector)
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
@@ -47,6 +47,7 @@ def ros2(
     foxglove: Optional[str] = typer.Option(None, help="[HOST:]PORT: also serve a Foxglove live view there "
                                            "(host 127.0.0.1 unless given)", rich_help_panel=OUTPUTS),
     edge_tolerance: float = EDGE_TOLERANCE,
+    min_area: float = MIN_AREA,
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (default: run until "
                                              "Ctrl-C or SIGTERM)", rich_help_panel=RUN),
 ) -> None:
@@ -63,7 +64,7 @@ def ros2(
     spec = NodeSpec.from_options(image_topic, camera_info_topic, imu_topic, calib, imu_rotation, roll_offset,
                                  pitch_offset, max_gap, camera_height, clock_offset, namespace=namespace,
                                  frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames,
-                                 edge_tolerance=edge_tolerance)
+                                 edge_tolerance=edge_tolerance, min_area=min_area)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)
     where = foxglove if foxglove is None or ":" in foxglove else f"127.0.0.1:{foxglove}"

@@ -283,8 +283,8 @@ def detections_message(scene: dict, stamp_header: dict) -> dict:
     """A ``vision_msgs/Detection2DArray`` of a scene's obstacles (:meth:`wasr.postprocess.Scene.to_dict`).
 
     Each obstacle: ``bbox`` centre and size in pixels (theta 0), ``id`` its index in the
-    frame, one result with class_id ``obstacle`` and score 1.0 (segmentation gives no
-    confidence).  The result's pose is the obstacle's water contact on the water plane,
+    frame, one result with class_id ``obstacle`` and score its ``confidence`` (the mean
+    obstacle probability over the box; 1.0 when a scene has none).  The result's pose is the obstacle's water contact on the water plane,
     in metres, in a level frame under the camera (x forward along its heading, y to port,
     REP-103): x = range_m cos(bearing_deg), y = -range_m sin(bearing_deg) (bearing positive
     to starboard); covariance xx and yy = range_error_m squared.  Without a range
@@ -295,7 +295,8 @@ def detections_message(scene: dict, stamp_header: dict) -> dict:
     for index, obstacle in enumerate(scene.get("obstacles", [])):
         x, y, w, h = (float(v) for v in obstacle["bbox"])
         detections.append({"header": stamp_header, "id": str(index),
-                           "results": [{"hypothesis": {"class_id": "obstacle", "score": 1.0},
+                           "results": [{"hypothesis": {"class_id": "obstacle",
+                                                              "score": float(obstacle.get("confidence", 1.0))},
                                         "pose": _pose(obstacle)}],
                            "bbox": {"center": {"position": {"x": x + w / 2, "y": y + h / 2}, "theta": 0.0},
                                     "size_x": w, "size_y": h}})

@@ -39,7 +39,7 @@ from ..geometry.ranging import WaterPlane
 from ..imageio import read_image
 from ..models.preprocess import camera_for
 from ..models.registry import get_config
-from ..postprocess import Scene, postprocess
+from ..postprocess import MIN_AREA, Scene, postprocess
 from . import auto, backends, quantize, registry
 
 
@@ -178,7 +178,7 @@ class Detector:
         return WaterPlane(camera.K, camera.dist, roll, pitch, camera_height)
 
     def detect(self, image, imu_mask=None, roll=None, pitch=None, calibration=None, channels: str = "rgb",
-               probabilities: bool = False, min_area: float = 25.0, camera_height: float | None = None,
+               probabilities: bool = False, min_area: float = MIN_AREA, camera_height: float | None = None,
                sequence=None) -> Detection:
         """Segment one frame (a path or an array) and find its water edge and obstacles.
 
@@ -186,6 +186,7 @@ class Detector:
         ``calibration`` (a :class:`~wasr.geometry.Calibration` or K), the scene is located:
         obstacles get range, bearing and range error, the water edge a range per vertex.
         ``sequence``: for a stateful model, the key of the frame's sequence (see the module notes).
+        Obstacle boxes smaller than ``min_area`` pixels are dropped; each one kept gets its confidence.
         """
         rgb = as_rgb(image, channels)
         h, w = rgb.shape[:2]
@@ -198,8 +199,15 @@ class Detector:
         full = upsample(logits, (w, h))
         labels = full.argmax(1)[0].astype(np.uint8)
         probs = softmax(full)[0] if probabilities else None
-        scene = postprocess(self.config.protocol_labels(labels), min_area=min_area)
+        scene = self._scored(postprocess(self.config.protocol_labels(labels), min_area=min_area), full[0], probs)
         return Detection(labels, scene.locate(plane) if plane else scene, probs, imu)
+
+    def _scored(self, scene: Scene, logits: np.ndarray, probs: np.ndarray | None = None) -> Scene:
+        """``scene`` with its obstacles' confidence from the frame's full-size ``logits`` (or ``probs``)."""
+        if scene.obstacles:
+            probs = softmax(logits, 0) if probs is None else probs
+            scene.score(probs[np.asarray(self.config.protocol_ids) == 0].sum(0))
+        return scene
 
     def detect_batch(self, images, imu_masks=None, channels: str = "rgb") -> list[Detection]:
         """Several frames of one size in one forward pass (not for stateful models: call detect per frame)."""
@@ -212,5 +220,7 @@ class Detector:
         h, w = frames[0].shape[:2]
         masks = [self.preprocess.horizon((w, h), m) for m in (imu_masks or [None] * len(frames))]
         logits, _ = self.runner()(*self.preprocess.inputs(frames, masks))
-        labels = upsample(logits, (w, h)).argmax(1).astype(np.uint8)
-        return [Detection(lab, postprocess(self.config.protocol_labels(lab)), None, m) for lab, m in zip(labels, masks)]
+        full = upsample(logits, (w, h))
+        labels = full.argmax(1).astype(np.uint8)
+        return [Detection(lab, self._scored(postprocess(self.config.protocol_labels(lab)), f), None, m)
+                for lab, f, m in zip(labels, full, masks)]

@@ -27,6 +27,7 @@ from typing import Protocol
 
 from ..data.frames import Frame
 from ..errors import InputError
+from ..postprocess import MIN_AREA
 from .runs import PredictRun
 
 
@@ -103,8 +104,9 @@ def refill(todo: list[bool], context: int) -> list[bool]:
 
 
 def run(detector, source: FrameSource, sinks: list[Sink], stop: StopOnSignal | None = None,
-        progress: Callable[[int, int | None], None] | None = None) -> PredictRun:
-    """Detect every frame of ``source`` and write it to every sink (see the module notes)."""
+        progress: Callable[[int, int | None], None] | None = None, min_area: float = MIN_AREA) -> PredictRun:
+    """Detect every frame of ``source`` (obstacle boxes of ``min_area`` pixels or more) and write it to every
+    sink (see the module notes)."""
     stop = stop or StopOnSignal()
     frames, todo = source, None
     if source.resume == "frames":
@@ -123,7 +125,7 @@ def run(detector, source: FrameSource, sinks: list[Sink], stop: StopOnSignal | N
                 detector.reset()
             else:
                 try:
-                    detection = detector.detect(frame.image, sequence=frame.sequence, **frame.inputs)
+                    detection = detector.detect(frame.image, sequence=frame.sequence, min_area=min_area, **frame.inputs)
                 except (InputError, FileNotFoundError) as e:
                     result.fail(f"{frame.where}: {e}" if frame.where else str(e))
                     detector.reset()

@@ -20,9 +20,11 @@ from __future__ import annotations
 
 from ..imageio import pixel_limit
 from ..outputs import OutputFolder
+from ..postprocess import MIN_AREA
 from . import loop
 from .runs import PredictRun, run_settings
 from .sinks import Target, open_sinks
+from .sinks.coco import Coco
 from .sources import open_source
 from .spec import PredictSpec
 
@@ -39,16 +41,17 @@ def predict(detector, spec: PredictSpec, progress=None, source=None) -> PredictR
     source = source or prepare(spec, detector.config)
     settings = run_settings(detector, source.origin, **source.settings,
                             **({"sinks": list(spec.sinks)} if spec.sinks else {}),
-                            **({"edge_tolerance": spec.edge_tolerance} if spec.edge_tolerance else {}))
+                            **({"edge_tolerance": spec.edge_tolerance} if spec.edge_tolerance else {}),
+                            **({"min_area": spec.min_area} if spec.min_area != MIN_AREA else {}))
     target = Target(spec.out, source.resume, detector.config, source.palette or spec.palette, source.name, source.fps,
-                    spec.edge_tolerance)
+                    spec.edge_tolerance, spec.coco)
     try:
         with pixel_limit(spec.max_pixels), loop.StopOnSignal() as stop, OutputFolder(
                 spec.out, "predict", settings, overwrite=spec.overwrite, resumable=source.resume != "never") as folder:
-            sinks = open_sinks([*source.outputs, *spec.sinks], target)
+            sinks = open_sinks([*source.outputs, *spec.sinks], target) + ([Coco(target)] if spec.coco else [])
             if source.resume == "whole" and folder.finished and all(sink.done(None) for sink in sinks):
                 return PredictRun(skipped=source.total or 0)
-            run = loop.run(detector, source, sinks, stop, progress)
+            run = loop.run(detector, source, sinks, stop, progress, spec.min_area)
             folder.complete = not run.interrupted or source.live
             return run
     finally:

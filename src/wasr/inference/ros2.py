@@ -23,10 +23,11 @@ import numpy as np
 
 from ..data import ros_messages as ros
 from ..errors import InputError
+from ..postprocess import EDGE_TOLERANCE, MIN_AREA
 from . import loop
 from .runs import PredictRun
 from .sources.bag import BagOptions
-from .spec import check_edge_tolerance
+from .spec import check_edge_tolerance, check_min_area
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS 2 name's tokens
@@ -39,7 +40,8 @@ class NodeSpec:
     ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`),
     ``max_frames`` (None: until stopped), ``silent_s`` (no image for this long is reported), ``imu_wait_s``
     (how long a frame waits for the IMU sample after its stamp), ``edge_tolerance`` (the water edge simplified
-    to this many pixels in every output; 0: a vertex per column)."""
+    to this many pixels in every output; 0: a vertex per column), ``min_area`` (smaller obstacle boxes, in
+    pixels, are dropped)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
@@ -49,7 +51,8 @@ class NodeSpec:
     max_frames: int | None = None
     silent_s: float = 2.0
     imu_wait_s: float = 0.2
-    edge_tolerance: float = 0.0
+    edge_tolerance: float = EDGE_TOLERANCE
+    min_area: float = MIN_AREA
 
     def __post_init__(self):
         names = [("namespace", self.namespace)] + [(n, getattr(self.topics, n)) for n in (
@@ -65,6 +68,7 @@ class NodeSpec:
         if self.max_frames is not None and self.max_frames < 1:
             raise InputError(f"--max-frames {self.max_frames}: give 1 or more")
         check_edge_tolerance(self.edge_tolerance)
+        check_min_area(self.min_area)
         if self.foxglove is not None:
             from .sinks.foxglove import address
 
@@ -145,7 +149,7 @@ class Node:
                 reporter.start()
                 try:
                     return loop.run(self.detector, source, sinks, stop, lambda count, total: setattr(
-                        source.counts, "handled", count))
+                        source.counts, "handled", count), spec.min_area)
                 finally:
                     done.set()
                     reporter.join()

@@ -14,6 +14,7 @@ from pathlib import Path
 from ..data.frames import Selection
 from ..data.rosbag import is_bag
 from ..errors import InputError
+from ..postprocess import EDGE_TOLERANCE, MIN_AREA
 from .horizons import HorizonSource
 
 PALETTES = ("lars", "mods", "modd2", "labels")
@@ -24,6 +25,12 @@ def check_edge_tolerance(tolerance: float) -> None:
     """Refuse a water-edge tolerance that is no distance in pixels."""
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise InputError(f"--edge-tolerance {tolerance:g}: give the water edge's tolerance in pixels, 0 or more")
+
+
+def check_min_area(area: float) -> None:
+    """Refuse a smallest obstacle box that is no area in pixels."""
+    if not (math.isfinite(area) and area >= 0):
+        raise InputError(f"--min-area {area:g}: give the smallest obstacle box's area in pixels, 0 or more")
 
 
 @dataclass(frozen=True)
@@ -38,7 +45,9 @@ class PredictSpec:
     ``selection``: stride and max frames; ``sinks``: outputs besides the source's own (by name,
     :mod:`wasr.inference.sinks`); ``overwrite``: replace an earlier run's outputs made with other
     settings; ``max_pixels``: refuse larger frames (None: :data:`wasr.imageio.MAX_PIXELS`);
-    ``edge_tolerance``: the water edge in every output simplified to this many pixels (0: a vertex per column).
+    ``edge_tolerance``: the water edge in every output simplified to this many pixels (0: a vertex per column);
+    ``min_area``: obstacle boxes smaller than this many pixels are dropped; ``coco``: also write the obstacles
+    to this COCO file (:mod:`~wasr.inference.sinks.coco`).
     """
 
     source: str
@@ -54,7 +63,9 @@ class PredictSpec:
     sinks: tuple[str, ...] = ()
     overwrite: bool = False
     max_pixels: int | None = None
-    edge_tolerance: float = 0.0
+    edge_tolerance: float = EDGE_TOLERANCE
+    min_area: float = MIN_AREA
+    coco: Path | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "source", str(self.source))
@@ -66,6 +77,12 @@ class PredictSpec:
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
         check_edge_tolerance(self.edge_tolerance)
+        check_min_area(self.min_area)
+        if self.coco is not None:
+            object.__setattr__(self, "coco", Path(self.coco))
+            if self.layout == "mods":
+                raise InputError(f"--coco {self.coco}: --source-layout mods writes only the masks `wasr evaluate` "
+                                 "reads, no obstacles")
         if self.bag is not None and not is_bag(self.source):
             raise InputError(f"bag options are for ROS 2 bags (.mcap, .db3); {self.source} is not one")
 

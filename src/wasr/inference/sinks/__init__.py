@@ -2,9 +2,9 @@
 
 A sink is a class taking a :class:`Target`, registered with :func:`register_sink`; a source
 names the sinks its runs write (:mod:`wasr.inference.sources`), and ``predict(..., sinks=NAMES)``
-adds others.  Shipped: ``masks`` and ``overlays`` (a file per frame, :mod:`.files`),
-``detections`` (detections.jsonl, :mod:`.records`), ``overlay_video`` (:mod:`.video`) and ``bag``
-(the output bag, :mod:`.bag`).
+adds others (the COCO file, :mod:`.coco`, comes with ``PredictSpec.coco``).  Shipped: ``masks`` and
+``overlays`` (a file per frame, :mod:`.files`), ``detections`` (detections.jsonl, :mod:`.records`),
+``overlay_video`` (:mod:`.video`) and ``bag`` (the output bag, :mod:`.bag`).
 
 Every sink writes as its :attr:`Target.resume` says: ``"frames"`` each file atomically under its
 own name as the frame is done; ``"whole"`` under temporary names that :meth:`commit` renames all

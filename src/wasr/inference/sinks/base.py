@@ -22,7 +22,8 @@ class Target:
     """Where and how a run's sinks write: ``out``, the source's ``resume`` rule (see the module notes),
     the model's card, the masks' ``palette``, the source's output ``name`` (a video's stem, a bag's
     file name) and frame rate (``fps``: a video's over the stride; None for a live source), and the water
-    edge's tolerance in pixels (:meth:`wasr.postprocess.Scene.to_dict`)."""
+    edge's tolerance in pixels (:meth:`wasr.postprocess.Scene.to_dict`); ``coco``: the COCO file's path
+    (:mod:`.coco`)."""
 
     out: Path
     resume: str
@@ -31,6 +32,7 @@ class Target:
     name: str = ""
     fps: float | None = None
     edge_tolerance: float = 0.0
+    coco: Path | None = None
 
     @property
     def staged(self) -> bool:

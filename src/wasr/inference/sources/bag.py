@@ -3,7 +3,8 @@ named by its index on the topic and timed by its header stamp; horizons (models 
 whenever the options give them) from the IMU topic's orientation at each image's stamp plus
 ``clock_offset``, with the camera of the CameraInfo topic or a calibration file.  Resumed whole;
 its outputs are ``<name>.wasr.mcap`` (:mod:`wasr.inference.sinks.bag`) and detections.jsonl, a line
-per image: ``frame`` (its index on the topic), ``stamp`` (ns), ``time`` (s), ``frame_id`` and the scene."""
+per image: ``frame`` (its index on the topic as text, ``00012``, as a video's), ``index`` (the same, a number),
+``stamp`` (ns), ``time`` (s), ``frame_id`` and the scene."""
 
 from __future__ import annotations
 
@@ -110,9 +111,10 @@ class BagSource(FrameSource):
     def __iter__(self):
         topic = self.options.image_topic
         for message in self.selection.apply(self.bag.frames(topic)):
-            frame = Frame(f"{message.index:05d}", message.index, message.stamp / 1e9, sequence=topic,
-                          read=message.image, record={"frame": message.index, "stamp": message.stamp,
-                                                      "time": message.stamp / 1e9, "frame_id": message.frame_id})
+            name = f"{message.index:05d}"
+            frame = Frame(name, message.index, message.stamp / 1e9, sequence=topic, read=message.image,
+                          record={"frame": name, "index": message.index, "stamp": message.stamp,
+                                  "time": message.stamp / 1e9, "frame_id": message.frame_id})
             yield frame.with_inputs(self._inputs) if self.log is not None else frame
 
     def finish(self, run) -> None:

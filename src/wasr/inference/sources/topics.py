@@ -160,8 +160,10 @@ class TopicSource(FrameSource):
                 self._malformed(topic, e)
                 continue
             self.arrived = arrived  # when the image of the frame in hand arrived (time.monotonic())
-            frame = Frame(f"{index:06d}", index, stamp / 1e9, image, sequence=topic, live=True, where=where,
-                          record={"frame": index, "stamp": stamp, "time": stamp / 1e9, "frame_id": frame_id})
+            name = f"{index:06d}"
+            frame = Frame(name, index, stamp / 1e9, image, sequence=topic, live=True, where=where,
+                          record={"frame": name, "index": index, "stamp": stamp, "time": stamp / 1e9,
+                                  "frame_id": frame_id})
             index += 1
             yield frame.with_inputs(self._inputs) if self.options.imu_topic is not None else frame
 
