@@ -70,6 +70,9 @@ def test_train_kill_resume_and_predict(synth, tmp_path):
     assert len(history) == 10  # 20 training images in batches of 4: 5 steps per epoch, 2 epochs
     assert np.mean(history[-3:]) < np.mean(history[:3])
     assert "final weights" in done.stdout and (reference / "checkpoints" / "epoch000.ckpt").is_file()
+    assert "💡" not in done.stderr and "deprecated" not in done.stderr, done.stderr  # logged at debug instead
+    assert sorted(p.name for p in (reference / "logs").iterdir()) == ["hparams.yaml", "metrics.csv"]
+    assert not (reference / "tensorboard").exists()  # trainer.logger csv: the history alone
 
     run = tmp_path / "killed"
     process = subprocess.Popen(command(synth, run), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -20,7 +20,6 @@ import logging
 import os
 import platform
 import time
-import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
@@ -247,11 +246,13 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
 
 @contextmanager
 def _quiet_lightning():
-    """Lightning's advice on logging intervals and loggers hushed while the demo trains; restored after."""
+    """Lightning's notes (devices found, logging intervals) hushed while the demo trains, and other libraries'
+    warnings logged at debug (:func:`~wasr.training.noise.quiet_libraries`); restored after."""
+    from ..training.noise import quiet_libraries
+
     logger = logging.getLogger("lightning.pytorch")
     level = logger.level
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", module="lightning")
+    with quiet_libraries():
         logger.setLevel(logging.WARNING)
         try:
             yield

@@ -50,7 +50,7 @@ DEFAULTS: dict = {
                 "devices": "auto", "num_nodes": 1, "strategy": "auto", "sync_batchnorm": True,
                 "accumulate_batches": 1, "checkpoint_every_steps": 0, "log_every_steps": 10,
                 "val_every_epochs": 1, "progress": True, "channels_last": False, "checkpointing": False,
-                "compile": False},
+                "compile": False, "logger": "csv"},
 }
 
 #: The keys a ``data.train`` / ``data.val`` entry takes, per format.
@@ -189,6 +189,7 @@ CHECKS = {
     "trainer.channels_last": _boolean,
     "trainer.checkpointing": _boolean,
     "trainer.compile": _boolean,
+    "trainer.logger": _choice("csv", "tensorboard", "mlflow", "wandb"),
 }
 
 _ENTRY_CHECKS = {"root": _text(optional=True), "split": _text(optional=True), "image_dir": _text(optional=True),
@@ -316,6 +317,9 @@ def _check(config: dict) -> None:
     if config["augment"]["recipe"] not in RECIPES:
         raise InputError(f"augment.recipe: {config['augment']['recipe']!r} is not a recipe; "
                          f"choose {', '.join(RECIPES)}")
+    from .loggers import check_logger
+
+    check_logger(config["trainer"]["logger"])
     if config["data"]["train"] is None:
         raise InputError("data.train: give the training set (format and root)")
     from ..models import get_config

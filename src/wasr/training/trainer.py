@@ -20,7 +20,9 @@ from .augment import Augment
 from .checkpointing import AtomicCheckpointIO, BestCheckpoint, StepCheckpoint, resume_point
 from .data import TrainingSet, WaSRData, checked, open_dataset
 from .history import MetricsHistory
+from .loggers import chosen_logger
 from .module import WaSRTraining, best_metric, model_name
+from .noise import quiet_libraries
 from .plan import Plan, plan
 from .sync_bn import synchronise_batch_norm
 
@@ -120,18 +122,13 @@ def train(config: dict, resume: bool = False) -> TrainResult:
                                      save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
     if t["checkpoint_every_steps"]:
         callbacks.append(StepCheckpoint(checkpoints, t["checkpoint_every_steps"]))
-    loggers = [MetricsHistory(output / "logs", start.step if start else None)]
-    try:
-        import tensorboard  # noqa: F401
-
-        loggers.append(L.pytorch.loggers.TensorBoardLogger(output, name="tensorboard", version=""))
-    except ImportError:
-        pass
-    trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
-                       enable_progress_bar=t["progress"], default_root_dir=output)
-    if t["sync_batchnorm"] and trainer.world_size > 1:
-        module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
-    trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
+    loggers = [MetricsHistory(output / "logs", start.step if start else None), *chosen_logger(t["logger"], output)]
+    with quiet_libraries():
+        trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
+                           enable_progress_bar=t["progress"], default_root_dir=output)
+        if t["sync_batchnorm"] and trainer.world_size > 1:
+            module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
+        trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
 
     final = best = None
     if trainer.is_global_zero:
