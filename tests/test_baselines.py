@@ -57,7 +57,7 @@ def test_the_paper_networks_keep_the_output_contract(name):
         assert out["aux"].shape == (2, aux[0], 384 // aux[1], 512 // aux[1])
     assert not model.config.imu and model.config.encoder == ("vgg16_bn" if name == "segnet" else
                                                               "resnet18" if name == "bisenet" else "resnet101")
-    assert load_config(name)["model"]["name"] == name  # the shipped recipe of the same name
+    assert load_config(name).model.name == name  # the shipped recipe of the same name
 
 
 def test_deeplabv3_is_torchvisions_network():

@@ -165,11 +165,11 @@ def test_wasr_export_cli_writes_ewasr_checked_against_pytorch(tmp_path):
 
 def test_the_ewasr_recipe_is_the_published_one():
     config = load_config("ewasr")
-    assert config["model"] == {**config["model"], "name": "ewasr_resnet18_imu", "backbone_weights": "imagenet"}
-    assert config["optim"] == {"lr": 1e-6, "decoder_lr_mult": 10, "bias_lr_mult": 20, "alpha": 0.9, "momentum": 0.9,
-                               "weight_decay": 1e-6, "poly_power": 0.9, "schedule": "epoch"}
-    assert (config["data"]["batch_size"], config["trainer"]["epochs"], config["loss"]["separation_weight"],
-            config["augment"]["recipe"], config["trainer"]["sync_batchnorm"]) == (4, 100, 0.01, "pytorch", True)
+    assert (config.model.name, config.model.backbone_weights) == ("ewasr_resnet18_imu", "imagenet")
+    assert config.optim.to_dict() == {"lr": 1e-6, "decoder_lr_mult": 10, "bias_lr_mult": 20, "alpha": 0.9,
+                                      "momentum": 0.9, "weight_decay": 1e-6, "poly_power": 0.9, "schedule": "epoch"}
+    assert (config.data.batch_size, config.trainer.epochs, config.loss.separation_weight,
+            config.augment.recipe, config.trainer.sync_batchnorm) == (4, 100, 0.01, "pytorch", True)
     budget = plan(config, training_images=1299, world_size=1)
     assert (budget.steps_per_epoch, budget.steps) == (324, 32_400)
 

@@ -223,7 +223,7 @@ def test_the_wasrt_recipe_is_the_published_one():
         ("augment", "recipe"): "pytorch", ("trainer", "precision"): "32-true", ("trainer", "sync_batchnorm"): True,
         ("data", "samples_per_epoch"): None, ("data", "size"): None,
     }
-    assert {key: config[key[0]][key[1]] for key in published} == published
+    assert {key: getattr(getattr(config, key[0]), key[1]) for key in published} == published
     card = get_config("wasrt_resnet101")
     assert card.context == 5 and card.size == (512, 384)  # --hist-len 5, --size 512 384
     assert plan(config, 1324, 1).steps == 662 * 100 and plan(config, 1324, 4).steps == 165 * 100

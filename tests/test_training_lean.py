@@ -161,8 +161,8 @@ def test_a_run_with_channels_last_and_checkpointing_trains(mastr, tmp_path):
 
 
 def test_the_options_are_in_the_config_and_checked():
-    t = load_config("cpu_smoke")["trainer"]
-    assert (t["channels_last"], t["checkpointing"], t["compile"]) == (False, False, False)
+    t = load_config("cpu_smoke").trainer
+    assert (t.channels_last, t.checkpointing, t.compile) == (False, False, False)
     with pytest.raises(InputError, match="trainer.compile"):
         load_config("cpu_smoke", ["trainer.compile=1"])
     with pytest.raises(InputError, match="trainer.checkpointing: segnet"):

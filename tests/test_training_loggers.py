@@ -17,7 +17,7 @@ from wasr.training.loggers import LOGGERS, check_logger, chosen_logger
 
 def test_the_default_logger_is_the_csv_history_alone(tmp_path):
     config = load_config("cpu_smoke")
-    assert config["trainer"]["logger"] == "csv" and chosen_logger("csv", tmp_path) == []
+    assert config.trainer.logger == "csv" and chosen_logger("csv", tmp_path) == []
     assert sorted(LOGGERS) == ["csv", "mlflow", "tensorboard", "wandb"]
 
 

@@ -31,8 +31,8 @@ def test_config_overrides_and_unknown_settings(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text("model: {name: wasr_resnet18}\noptim: {lr: 1.0e-5}\n")
     config = load_config(path, ["trainer.epochs=3", "optim.lr=2e-4", "data.train.root=x"])
-    assert config["model"]["name"] == "wasr_resnet18" and config["trainer"]["epochs"] == 3
-    assert config["optim"]["lr"] == 2e-4 and config["model"]["backbone_weights"] == "imagenet"
+    assert config.model.name == "wasr_resnet18" and config.trainer.epochs == 3
+    assert config.optim.lr == 2e-4 and config.model.backbone_weights == "imagenet"
     assert parse_override("trainer.devices=[0, 1]") == {"trainer": {"devices": [0, 1]}}
     with pytest.raises(ValueError, match="unknown setting 'optim.lrr'"):
         load_config(path, ["optim.lrr=1"])
@@ -218,10 +218,11 @@ def test_a_resume_may_change_only_how_long_and_where_it_runs():
     saved = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5"])
     again = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=9", "data.workers=8",
                                "trainer.devices=2", "model.backbone_weights=null", "output=/elsewhere"])
-    assert changed_settings(saved, again) == []
+    assert changed_settings(saved.to_dict(), again.to_dict()) == []
     other = load_config(None, ["data.train.root=/data/b", "optim.lr=1e-5", "trainer.epochs=5", "data.batch_size=6"])
-    assert changed_settings(saved, other) == ["data.train.root: '/data/a' then, '/data/b' now",
-                                              "data.batch_size: 3 then, 6 now", "optim.lr: 0.0001 then, 1e-05 now"]
+    assert changed_settings(saved.to_dict(), other.to_dict()) == [
+        "data.train.root: '/data/a' then, '/data/b' now", "data.batch_size: 3 then, 6 now",
+        "optim.lr: 0.0001 then, 1e-05 now"]
     dropped = load_config(None, ["data.train.root=/data/a", "optim.lr=1e-4", "trainer.epochs=5", "data.val=null"])
-    assert changed_settings(saved, dropped) == ["data.val: {'format': 'mastr', 'root': None, 'split': 'val'} then, "
-                                                "None now"]
+    assert changed_settings(saved.to_dict(), dropped.to_dict()) == [
+        "data.val: {'format': 'mastr', 'root': None, 'split': 'val'} then, None now"]

@@ -55,13 +55,13 @@ def tiny(root, *extra):
 
 def test_the_paper_recipe_plans_five_epochs_of_54325_samples():
     paper, published = load_config("wasr_paper"), load_config("wasr_pytorch")
-    assert paper["data"]["samples_per_epoch"] == 54_325 and published["data"]["samples_per_epoch"] is None
+    assert paper.data.samples_per_epoch == 54_325 and published.data.samples_per_epoch is None
     budget = plan(paper, training_images=1299, world_size=1)
     assert (budget.samples_per_epoch, budget.steps_per_epoch, budget.steps) == (54_325, 18_108, 90_540)
     assert budget.rates["backbone"] == pytest.approx((1e-4, 1e-4 * (1 / 90_540) ** 0.9))
     assert plan(published, 1299, 1).steps == 50 * 433 and plan(published, 1299, 4).steps == 50 * 108
     for name in ("deeplabv2", "deeplabv3", "deeplabv3plus", "pspnet", "bisenet", "segnet"):  # they derive from it
-        assert load_config(name)["data"]["samples_per_epoch"] == 54_325
+        assert load_config(name).data.samples_per_epoch == 54_325
 
 
 def test_an_epoch_of_more_samples_than_images_draws_each_image_evenly_and_afresh():
@@ -187,8 +187,8 @@ def test_a_local_deeplabv3_file_starts_the_encoder_offline(tmp_path):
 
 
 def test_coco_is_the_published_start_and_refused_where_torchvision_has_none():
-    assert load_config("wasr_pytorch")["model"]["backbone_weights"] == "coco"
-    assert load_config("wasr_paper")["model"]["backbone_weights"] == "imagenet"
+    assert load_config("wasr_pytorch").model.backbone_weights == "coco"
+    assert load_config("wasr_paper").model.backbone_weights == "imagenet"
     message = r"model.backbone_weights: torchvision has COCO \(DeepLabV3\) weights for the resnet50, resnet101, " \
               r"mobilenet_v3_large encoders only, and wasr_resnet18_imu's encoder is resnet18; use imagenet, a local file or null"
     with pytest.raises(InputError, match=message):
@@ -360,10 +360,10 @@ def test_relative_paths_resolve_against_the_file_or_the_working_directory(tmp_pa
     (tmp_path / "recipes" / "mine.yaml").write_text("data:\n  train: {format: mastr, root: beside, split: null}\n")
     monkeypatch.chdir(tmp_path / "work")
     config = load_config(tmp_path / "recipes" / "mine.yaml", ["data.val.root=here", "data.val.split=null"])
-    assert len(open_dataset(config["data"]["train"], imu=False)) == 5  # the YAML's path: beside the file
-    assert len(open_dataset(config["data"]["val"], imu=False)) == 10  # the override's: the working directory
+    assert len(open_dataset(config.data.train.to_dict(), imu=False)) == 5  # the YAML's path: beside the file
+    assert len(open_dataset(config.data.val.to_dict(), imu=False)) == 10  # the override's: the working directory
     shipped = load_config("cpu_smoke")  # a shipped recipe's paths: the working directory too
-    assert shipped["data"]["train"]["root"] == "runs/synth-mastr"
+    assert shipped.data.train.root == "runs/synth-mastr"
 
 
 def test_the_recipes_ship_inside_the_package_and_are_called_by_name(tmp_path, monkeypatch):
@@ -377,7 +377,7 @@ def test_the_recipes_ship_inside_the_package_and_are_called_by_name(tmp_path, mo
     monkeypatch.chdir(tmp_path)
     assert load_config("wasr_paper") == load_config("wasr_paper.yaml")
     as_file = load_config(folder / "wasr_paper.yaml")  # a path still works (its paths: beside the file)
-    assert as_file["data"]["train"]["root"] == str(folder / "data" / "mastr1325")
+    assert as_file.data.train.root == str(folder / "data" / "mastr1325")
     with pytest.raises(FileNotFoundError, match="wasr_papr: no such training config file, nor a recipe of wasr "
                                                 r"\(recipes: bisenet, cpu_smoke,"):
         load_config("wasr_papr")
@@ -390,7 +390,8 @@ def test_print_config_shows_the_merged_config_and_both_budgets(mastr):
                                           "trainer.accelerator=cpu", "--print-config"])
         assert result.exit_code == 0, result.output
         printed = yaml.safe_load(result.output)
-        assert printed == load_config(recipe, [f"data.train.root={mastr}", "data.val=null", "trainer.accelerator=cpu"])
+        assert printed == load_config(recipe, [f"data.train.root={mastr}", "data.val=null",
+                                               "trainer.accelerator=cpu"]).to_dict()
         assert f"# samples per epoch   {samples}" in result.output
         assert f"# optimizer steps     {steps}" in result.output
         assert "# training images     4" in result.output
@@ -461,10 +462,10 @@ def test_the_published_recipe_steps_as_the_published_litmodel(tmp_path):
                                               "trainer.epochs=2", f"output={tmp_path / 'run'}"))
     result = train(config)
     assert result.steps == 2
-    train_set = TrainingSet(MaSTr1325(root, None, imu=True), IMU_INPUT, None, config["seed"])
+    train_set = TrainingSet(MaSTr1325(root, None, imu=True), IMU_INPUT, None, config.seed)
     epochs = []
     for epoch in range(2):  # the batches WaSRData gave: its sampler's order, one batch of 3
-        sampler = ResumableSampler(len(train_set), config["seed"])
+        sampler = ResumableSampler(len(train_set), config.seed)
         sampler.set_epoch(epoch)
         epochs.append([torch.utils.data.default_collate([train_set[key] for key in sampler])])
     onehot = torch.stack([epochs[0][0]["labels"] == c for c in range(3)], 1).float()
@@ -485,8 +486,8 @@ def test_the_published_recipe_steps_as_the_published_litmodel(tmp_path):
 def test_planned_config_and_a_results_lines_are_what_wasr_train_prints(mastr, tmp_path):
     config = load_config("wasr_pytorch", [f"data.train.root={mastr}", "data.val=null", "trainer.accelerator=cpu"])
     text = planned_config(config)
-    assert yaml.safe_load(text) == config and "\n# plan\n# training images     4\n" in text
+    assert yaml.safe_load(text) == config.to_dict() and "\n# plan\n# training images     4\n" in text
     with pytest.raises(InputError, match="strategy ddpp"):
-        planned_config({**config, "trainer": {**config["trainer"], "strategy": "ddpp"}})
+        planned_config(config.model_copy(update={"trainer": config.trainer.model_copy(update={"strategy": "ddpp"})}))
     result = TrainResult(tmp_path, tmp_path / "final.safetensors", None, None, {"val/iou": 0.5, "train/loss": 2.0})
     assert result.lines() == [f"final weights   {tmp_path / 'final.safetensors'}", "val/iou           0.5000"]

@@ -1,10 +1,12 @@
-"""Training configuration: a recipe (shipped in ``wasr/recipes/`` or any YAML file) over these defaults.
+"""Training configuration: a recipe (shipped in ``wasr/recipes/`` or any YAML file) over the defaults of
+:class:`TrainingConfig`, typed nested pydantic models.
 
 ``wasr train --config NAME_OR_FILE key=value ...`` overrides any setting by its dotted
 name; the value is read as YAML (``optim.lr=1e-5``, ``trainer.devices=[0,1]``).  Every
-setting is checked against :data:`CHECKS` (its type and range) and every dataset entry
-against the keys of its format, so a typo or a bad value never trains silently: it is an
-:class:`~wasr.errors.InputError` naming the setting.
+setting is validated by its model (its type and range, strictly: ``1`` is no ``true``, ``2.5``
+no integer) and every dataset entry by the model of its ``format``, so a typo or a bad value
+never trains silently: it is an :class:`~wasr.errors.InputError` naming the setting and what
+it must be (:class:`Must`, beside each field).
 
 Relative paths (data roots, list files, checkpoints) in a YAML file resolve against that
 file's folder; in a shipped recipe and in dotted overrides they resolve against the
@@ -14,186 +16,179 @@ working directory, as ``output`` always does.
 from __future__ import annotations
 
 import copy
-import numbers
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import InputError
 
-DEFAULTS: dict = {
-    "seed": 0,
-    "output": "runs/wasr",
-    "model": {
-        "name": "wasr_resnet101_imu",
-        "imu": None,  # false: the paper's WaSR_NOIMU, the no-IMU variant of the same backbone
-        "weights": None,  # a checkpoint to start from (fine-tuning)
-        "backbone_weights": "imagenet",  # "imagenet", "coco" (DeepLabV3's backbone), a local file, or null
-        "decoder_init": "default",  # "xavier": the paper's Xavier init of every layer outside the encoder
-        "backbone_grad_steps": None,  # temporal models: the encoder learns from the frame and this many - 1
-                                      # most recent context frames; null: the model's own (WaSR-T: 2)
-    },
-    "data": {
-        "train": {"format": "mastr", "root": None, "split": "train"},
-        "val": {"format": "mastr", "root": None, "split": "val"},
-        "size": None,  # [width, height]; null: the model card's working size
-        "batch_size": 3,
-        "val_batch_size": 3,
-        "workers": 2,
-        "skip_bad": False,
-        "samples_per_epoch": None,  # null: one pass over the training set; else drawn afresh each epoch
-    },
-    "augment": {"recipe": "pytorch", "ops": None},
-    "loss": {"separation_weight": 0.01, "gamma": 2.0, "normalization": "all_pixels", "l2": 0.0},
-    "optim": {"lr": 1.0e-6, "decoder_lr_mult": 10.0, "bias_lr_mult": 20.0, "alpha": 0.9, "momentum": 0.9,
-              "weight_decay": 1.0e-6, "poly_power": 0.9, "schedule": "epoch"},
-    "trainer": {"epochs": 50, "max_steps": -1, "max_minutes": None, "precision": "32-true", "accelerator": "auto",
-                "devices": "auto", "num_nodes": 1, "strategy": "auto", "sync_batchnorm": True,
-                "accumulate_batches": 1, "checkpoint_every_steps": 0, "log_every_steps": 10,
-                "val_every_epochs": 1, "progress": True, "channels_last": False, "checkpointing": False,
-                "compile": False, "logger": "csv"},
-}
-
-#: The keys a ``data.train`` / ``data.val`` entry takes, per format.
-DATA_FORMATS = {
-    "mastr": ("format", "root", "split"),
-    "lars": ("format", "root"),
-    "folder": ("format", "image_dir", "mask_dir", "imu_dir", "mask_suffix"),
-}
-_ENTRY_PATHS = ("root", "image_dir", "mask_dir", "imu_dir")
 BACKBONE_SOURCES = ("imagenet", "coco")
 
 
-# ---- checks: each returns None when the value is good, else what the setting must be
+class Must:
+    """What a setting must be, as its error says it (``None``: its validator's own words)."""
 
-
-def _is_int(value) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def _integer(low: int | None = None, also: tuple = ()):
-    def check(value):
-        if value in also and (value is None or _is_int(value)):
-            return None
-        if not _is_int(value) or (low is not None and value < low):
-            extra = "".join(f" or {'null' if a is None else a}" for a in also)
-            return f"an integer{f' >= {low}' if low is not None else ''}{extra}"
-    return check
-
-
-def _number(low: float | None = None, high: float | None = None, above: float | None = None,
-            optional: bool = False):
-    def check(value):
-        if value is None and optional:
-            return None
-        bad = (not _is_number(value) or (low is not None and value < low) or (high is not None and value > high)
-               or (above is not None and value <= above))
-        if bad:
-            bounds = [f">= {low}" if low is not None else "", f"> {above}" if above is not None else "",
-                      f"<= {high}" if high is not None else ""]
-            return "a number " + " and ".join(b for b in bounds if b) + (" or null" if optional else "")
-    return check
-
-
-def _choice(*options):
-    def check(value):
-        if not any(value == o and type(value) is type(o) for o in options):
-            return "one of " + ", ".join(repr(o) for o in options)
-    return check
-
-
-def _boolean(value):
-    return None if isinstance(value, bool) else "true or false"
-
-
-def _text(optional: bool = False):
-    def check(value):
-        if not (isinstance(value, str) and value) and not (optional and value is None):
-            return "a non-empty string" + (" or null" if optional else "")
-    return check
-
-
-def _size(value):
-    if value is None:
-        return None
-    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_int(v) and v > 0 for v in value)):
-        return "[width, height]: two positive integers"
+    def __init__(self, text: str | None):
+        self.text = text
 
 
 def _devices(value):
-    if value == "auto" or (_is_int(value) and (value >= 1 or value == -1)):
-        return None
-    if isinstance(value, (list, tuple)) and value and all(_is_int(v) and v >= 0 for v in value):
-        return None
-    return "auto, a count >= 1 (-1: all), or a list of device ids"
+    if value == "auto" or (isinstance(value, int) and (value >= 1 or value == -1)):
+        return value
+    if isinstance(value, list) and value and all(isinstance(v, int) and v >= 0 for v in value):
+        return value
+    raise ValueError
+
+
+def _steps(value):
+    if value >= 1 or value == -1:
+        return value
+    raise ValueError
 
 
 def _ops(value):
-    if value is None:
-        return None
-    from .augment import Augment
+    if value is not None:
+        from .augment import Augment
 
-    try:
-        Augment(value)
-    except (TypeError, ValueError, AttributeError) as e:
-        return f"a list of augmentation steps ({e})"
+        try:
+            Augment(value)
+        except (TypeError, ValueError, AttributeError) as e:
+            raise ValueError(f"a list of augmentation steps ({e})") from None
+    return value
 
 
-CHECKS = {
-    "seed": _integer(0),
-    "output": _text(),
-    "model.name": _text(),
-    "model.imu": _choice(None, True, False),
-    "model.weights": _text(optional=True),
-    "model.backbone_weights": _text(optional=True),
-    "model.decoder_init": _choice("default", "xavier"),
-    "model.backbone_grad_steps": _integer(1, also=(None,)),
-    "data.size": _size,
-    "data.batch_size": _integer(1),
-    "data.val_batch_size": _integer(1),
-    "data.workers": _integer(0),
-    "data.skip_bad": _boolean,
-    "data.samples_per_epoch": _integer(1, also=(None,)),
-    "augment.recipe": _text(),
-    "augment.ops": _ops,
-    "loss.separation_weight": _number(low=0),
-    "loss.gamma": _number(low=0),
-    "loss.normalization": _choice("all_pixels", "labelled_pixels"),
-    "loss.l2": _number(low=0),
-    "optim.lr": _number(above=0),
-    "optim.decoder_lr_mult": _number(low=0),
-    "optim.bias_lr_mult": _number(low=0),
-    "optim.alpha": _number(low=0, high=1),
-    "optim.momentum": _number(low=0, high=1),
-    "optim.weight_decay": _number(low=0),
-    "optim.poly_power": _number(low=0),
-    "optim.schedule": _choice("epoch", "step"),
-    "trainer.epochs": _integer(1),
-    "trainer.max_steps": _integer(1, also=(-1,)),
-    "trainer.max_minutes": _number(above=0, optional=True),
-    "trainer.precision": _choice("32-true", "bf16-mixed", "16-mixed", "bf16-true", "16-true", "64-true",
-                                 "32", "16", "bf16", "64", 32, 16, 64),
-    "trainer.accelerator": _choice("auto", "cpu", "gpu", "cuda", "mps", "tpu"),
-    "trainer.devices": _devices,
-    "trainer.num_nodes": _integer(1),
-    "trainer.strategy": _text(),
-    "trainer.sync_batchnorm": _boolean,
-    "trainer.accumulate_batches": _integer(1),
-    "trainer.checkpoint_every_steps": _integer(0),
-    "trainer.log_every_steps": _integer(1),
-    "trainer.val_every_epochs": _integer(1),
-    "trainer.progress": _boolean,
-    "trainer.channels_last": _boolean,
-    "trainer.checkpointing": _boolean,
-    "trainer.compile": _boolean,
-    "trainer.logger": _choice("csv", "tensorboard", "mlflow", "wandb"),
-}
+Int0 = Annotated[int, Field(ge=0), Must("an integer >= 0")]
+Int1 = Annotated[int, Field(ge=1), Must("an integer >= 1")]
+Int1OrNull = Annotated[Optional[Annotated[int, Field(ge=1)]], Must("an integer >= 1 or null")]
+NonNegative = Annotated[float, Field(ge=0), Must("a number >= 0")]
+Fraction = Annotated[float, Field(ge=0, le=1), Must("a number >= 0 and <= 1")]
+Text = Annotated[str, Field(min_length=1), Must("a non-empty string")]
+TextOrNull = Annotated[Optional[Annotated[str, Field(min_length=1)]], Must("a non-empty string or null")]
+Flag = Annotated[bool, Must("true or false")]
+Size = Annotated[Optional[Annotated[list[Annotated[int, Field(gt=0)]], Field(min_length=2, max_length=2)]],
+                 Must("[width, height]: two positive integers")]
 
-_ENTRY_CHECKS = {"root": _text(optional=True), "split": _text(optional=True), "image_dir": _text(optional=True),
-                 "mask_dir": _text(optional=True), "imu_dir": _text(optional=True), "mask_suffix": _text()}
+
+def _choice(*options) -> Any:
+    """A setting that is one of ``options`` (of their own type: 32 and "32" differ)."""
+    return Annotated[Literal[options], Must("one of " + ", ".join(repr(o) for o in options))]
+
+
+class _Group(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+
+    def to_dict(self) -> dict:
+        """The settings as plain YAML-able values (``--print-config``, the checkpoint's record)."""
+        return self.model_dump()
+
+
+class Model(_Group):
+    name: Text = "wasr_resnet101_imu"
+    # false: the paper's WaSR_NOIMU, the no-IMU variant of the same backbone
+    imu: Annotated[Optional[bool], Must("one of None, True, False")] = None
+    weights: TextOrNull = None  # a checkpoint to start from (fine-tuning)
+    backbone_weights: TextOrNull = "imagenet"  # "imagenet", "coco" (DeepLabV3's backbone), a local file, or null
+    decoder_init: _choice("default", "xavier") = "default"  # "xavier": the paper's init outside the encoder
+    backbone_grad_steps: Int1OrNull = None  # temporal models: the encoder learns from the frame and this many - 1
+                                            # most recent context frames; null: the model's own (WaSR-T: 2)
+
+
+class MastrEntry(_Group):
+    format: Literal["mastr"] = "mastr"
+    root: TextOrNull = None
+    split: TextOrNull = "train"
+
+
+class LarsEntry(_Group):
+    format: Literal["lars"]
+    root: TextOrNull = None
+
+
+class FolderEntry(_Group):
+    format: Literal["folder"]
+    image_dir: TextOrNull = None
+    mask_dir: TextOrNull = None
+    imu_dir: TextOrNull = None
+    mask_suffix: Text = "m"
+
+
+ENTRIES = {"mastr": MastrEntry, "lars": LarsEntry, "folder": FolderEntry}
+#: The keys a ``data.train`` / ``data.val`` entry takes, per format.
+DATA_FORMATS = {name: tuple(entry.model_fields) for name, entry in ENTRIES.items()}
+_ENTRY_PATHS = ("root", "image_dir", "mask_dir", "imu_dir")
+Entry = Optional[Annotated[Union[MastrEntry, LarsEntry, FolderEntry], Field(discriminator="format")]]
+
+
+class Data(_Group):
+    train: Entry = MastrEntry(split="train")
+    val: Entry = MastrEntry(split="val")
+    size: Size = None  # [width, height]; null: the model card's working size
+    batch_size: Int1 = 3
+    val_batch_size: Int1 = 3
+    workers: Int0 = 2
+    skip_bad: Flag = False
+    samples_per_epoch: Int1OrNull = None  # null: one pass over the training set; else drawn afresh each epoch
+
+
+class Augmentation(_Group):
+    recipe: Text = "pytorch"
+    ops: Annotated[Any, AfterValidator(_ops), Must(None)] = None  # steps instead of the recipe
+
+
+class Loss(_Group):
+    separation_weight: NonNegative = 0.01
+    gamma: NonNegative = 2.0
+    normalization: _choice("all_pixels", "labelled_pixels") = "all_pixels"
+    l2: NonNegative = 0.0
+
+
+class Optim(_Group):
+    lr: Annotated[float, Field(gt=0), Must("a number > 0")] = 1.0e-6
+    decoder_lr_mult: NonNegative = 10.0
+    bias_lr_mult: NonNegative = 20.0
+    alpha: Fraction = 0.9
+    momentum: Fraction = 0.9
+    weight_decay: NonNegative = 1.0e-6
+    poly_power: NonNegative = 0.9
+    schedule: _choice("epoch", "step") = "epoch"
+
+
+class Trainer(_Group):
+    epochs: Int1 = 50
+    max_steps: Annotated[int, AfterValidator(_steps), Must("an integer >= 1 or -1")] = -1
+    max_minutes: Annotated[Optional[Annotated[float, Field(gt=0)]], Must("a number > 0 or null")] = None
+    precision: _choice("32-true", "bf16-mixed", "16-mixed", "bf16-true", "16-true", "64-true",
+                       "32", "16", "bf16", "64", 32, 16, 64) = "32-true"
+    accelerator: _choice("auto", "cpu", "gpu", "cuda", "mps", "tpu") = "auto"
+    devices: Annotated[Union[str, int, list], AfterValidator(_devices),
+                       Must("auto, a count >= 1 (-1: all), or a list of device ids")] = "auto"
+    num_nodes: Int1 = 1
+    strategy: Text = "auto"
+    sync_batchnorm: Flag = True
+    accumulate_batches: Int1 = 1
+    checkpoint_every_steps: Int0 = 0
+    log_every_steps: Int1 = 10
+    val_every_epochs: Int1 = 1
+    progress: Flag = True
+    channels_last: Flag = False
+    checkpointing: Flag = False
+    compile: Flag = False
+    logger: _choice("csv", "tensorboard", "mlflow", "wandb") = "csv"  # see wasr.training.loggers
+
+
+class TrainingConfig(_Group):
+    """A whole training run's settings, in groups: ``config.optim.lr``, ``config.data.train.root``."""
+
+    seed: Int0 = 0
+    output: Text = "runs/wasr"
+    model: Model = Model()
+    data: Data = Data()
+    augment: Augmentation = Augmentation()
+    loss: Loss = Loss()
+    optim: Optim = Optim()
+    trainer: Trainer = Trainer()
 
 
 # ---- recipes shipped in the package
@@ -213,7 +208,7 @@ def _recipe(name: str):
     return path if path.is_file() else None
 
 
-# ---- merging
+# ---- merging: recipes and overrides onto the defaults, by the models' fields
 
 
 def _entry(base: dict, update: dict, name: str) -> dict:
@@ -224,14 +219,11 @@ def _entry(base: dict, update: dict, name: str) -> dict:
     kind = entry.get("format", "mastr")
     if kind not in DATA_FORMATS:
         raise InputError(f"{name}.format: {kind!r} is not a dataset format; choose {', '.join(DATA_FORMATS)}")
-    for key, value in entry.items():
+    for key in entry:
         if key not in DATA_FORMATS[kind]:
             raise InputError(f"unknown setting '{name}.{key}' for format {kind} "
                              f"(known: {', '.join(DATA_FORMATS[kind])})")
-        problem = _ENTRY_CHECKS[key](value) if key != "format" else None
-        if problem:
-            raise InputError(f"{name}.{key}: must be {problem}, got {value!r}")
-    return entry
+    return {"format": kind, **entry}
 
 
 def _merge(base: dict, update: dict, path: str = "") -> dict:
@@ -305,43 +297,85 @@ def parse_override(text: str) -> dict:
     return out
 
 
-def _check(config: dict) -> None:
-    for name, check in CHECKS.items():
-        group, _, key = name.rpartition(".")
-        value = config[group][key] if group else config[key]
-        problem = check(value)
-        if problem:
-            raise InputError(f"{name}: must be {problem}, got {value!r}")
-    from .augment import RECIPES
+# ---- validation: the models' errors in the words of each setting's Must
 
-    if config["augment"]["recipe"] not in RECIPES:
-        raise InputError(f"augment.recipe: {config['augment']['recipe']!r} is not a recipe; "
-                         f"choose {', '.join(RECIPES)}")
+
+def _setting(loc: tuple) -> tuple[list[str], Any]:
+    """The names of the setting a pydantic error's ``loc`` points into (a list, outermost first), and its field."""
+    group, names, field = TrainingConfig, [], None
+    parts = list(loc)
+    while parts and isinstance(parts[0], str) and group is not None:
+        key = parts.pop(0)
+        if key not in group.model_fields:
+            break
+        names.append(key)
+        field = group.model_fields[key]
+        if ".".join(names) in ("data.train", "data.val"):  # an entry: its loc goes on through its format
+            if parts and parts[0] in ENTRIES:
+                group = ENTRIES[parts.pop(0)]
+                continue
+            break
+        annotation = field.annotation
+        group = annotation if isinstance(annotation, type) and issubclass(annotation, _Group) else None
+    return names, field
+
+
+def _value(settings: dict, names: list[str]):
+    for name in names:
+        settings = settings[name]
+    return settings
+
+
+def _problem(error: ValidationError, settings: dict) -> InputError:
+    """The first error as ``name: must be WHAT, got VALUE``."""
+    first = error.errors()[0]
+    names, field = _setting(first["loc"])
+    must = next((m for m in field.metadata if isinstance(m, Must)), None) if field is not None else None
+    text = must.text if must is not None and must.text is not None else str(first.get("ctx", {}).get(
+        "error", first["msg"]))
+    return InputError(f"{'.'.join(names)}: must be {text}, got {_value(settings, names)!r}")
+
+
+def _check(config: TrainingConfig) -> None:
+    """What no field's type says: the recipe exists, a training set is given, the model takes these settings."""
+    from .augment import RECIPES
     from .loggers import check_logger
 
-    check_logger(config["trainer"]["logger"])
-    if config["data"]["train"] is None:
+    if config.augment.recipe not in RECIPES:
+        raise InputError(f"augment.recipe: {config.augment.recipe!r} is not a recipe; choose {', '.join(RECIPES)}")
+    check_logger(config.trainer.logger)
+    if config.data.train is None:
         raise InputError("data.train: give the training set (format and root)")
     from ..models import get_config
     from ..models.encoders import pretrained_weights
 
-    model = config["model"]
+    model = config.model
     try:
-        card = get_config(model["name"])
+        card = get_config(model.name)
     except ValueError as e:
         raise InputError(f"model.name: {e}") from None
-    encoder, steps = card.encoder, model["backbone_grad_steps"]
+    steps = model.backbone_grad_steps
     if steps is not None and not card.stateful:
-        raise InputError(f"model.backbone_grad_steps: {model['name']} takes no context frames (only a temporal "
+        raise InputError(f"model.backbone_grad_steps: {model.name} takes no context frames (only a temporal "
                          "model such as WaSR-T has it); set it to null")
     if steps is not None and steps > card.context + 1:
-        raise InputError(f"model.backbone_grad_steps: {steps} is more than {model['name']}'s frame and its "
+        raise InputError(f"model.backbone_grad_steps: {steps} is more than {model.name}'s frame and its "
                          f"{card.context} context frames ({card.context + 1})")
-    if model["backbone_weights"] in BACKBONE_SOURCES:
-        pretrained_weights(encoder, model["backbone_weights"], model["name"])
+    if model.backbone_weights in BACKBONE_SOURCES:
+        pretrained_weights(card.encoder, model.backbone_weights, model.name)
 
 
-def load_config(source=None, overrides: list[str] = ()) -> dict:
+def validated(settings: dict) -> TrainingConfig:
+    """``settings`` (nested plain values, e.g. :meth:`TrainingConfig.to_dict`) as a checked config."""
+    try:
+        config = TrainingConfig.model_validate(settings)
+    except ValidationError as e:
+        raise _problem(e, settings) from None
+    _check(config)
+    return config
+
+
+def load_config(source=None, overrides: list[str] = ()) -> TrainingConfig:
     """Defaults, then a recipe (a shipped recipe's name or a YAML file), then dotted overrides.
 
     Relative paths in a YAML file resolve against its folder; those of shipped recipes and
@@ -349,7 +383,7 @@ def load_config(source=None, overrides: list[str] = ()) -> dict:
     """
     import yaml
 
-    config = copy.deepcopy(DEFAULTS)
+    settings = TrainingConfig().to_dict()
     if source is not None:
         path = Path(source).expanduser()
         shipped = None if path.is_file() else _recipe(str(source))
@@ -367,10 +401,9 @@ def load_config(source=None, overrides: list[str] = ()) -> dict:
         if shipped is None:
             loaded = _absolute(loaded, path.resolve().parent)
         try:
-            _merge(config, loaded)
+            _merge(settings, loaded)
         except InputError as e:
             raise InputError(f"{where}: {e}") from None
     for text in overrides:
-        _merge(config, parse_override(text))
-    _check(config)
-    return config
+        _merge(settings, parse_override(text))
+    return validated(settings)

@@ -13,6 +13,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 from ..data.datasets import LaRS, DatasetError, ImageFolder, MaSTr1325, validate
 from ..models import Preprocess
 from .augment import Augment, Sample
+from .config import TrainingConfig
 
 log = logging.getLogger(__name__)
 
@@ -172,20 +173,20 @@ class ResumableLoader(DataLoader):
 class WaSRData(L.LightningDataModule):
     """Builds the loaders once Lightning knows this process's rank and the world size."""
 
-    def __init__(self, config: dict, train: TrainingSet, val: TrainingSet | None, progress: dict):
+    def __init__(self, config: TrainingConfig, train: TrainingSet, val: TrainingSet | None, progress: dict):
         super().__init__()
         self.config, self.train_set, self.val_set, self.progress = config, train, val, progress
 
     def train_dataloader(self):
-        d = self.config["data"]
-        sampler = ResumableSampler(len(self.train_set), self.config["seed"], True, self.trainer.global_rank,
-                                   self.trainer.world_size, d["samples_per_epoch"])
-        return ResumableLoader(self.train_set, sampler, self.progress, batch_size=d["batch_size"],
-                               num_workers=d["workers"], drop_last=len(sampler) > d["batch_size"])
+        d = self.config.data
+        sampler = ResumableSampler(len(self.train_set), self.config.seed, True, self.trainer.global_rank,
+                                   self.trainer.world_size, d.samples_per_epoch)
+        return ResumableLoader(self.train_set, sampler, self.progress, batch_size=d.batch_size,
+                               num_workers=d.workers, drop_last=len(sampler) > d.batch_size)
 
     def val_dataloader(self):
         if self.val_set is None:
             return []
-        d = self.config["data"]
+        d = self.config.data
         sampler = ResumableSampler(len(self.val_set), 0, False, self.trainer.global_rank, self.trainer.world_size)
-        return DataLoader(self.val_set, sampler=sampler, batch_size=d["val_batch_size"], num_workers=d["workers"])
+        return DataLoader(self.val_set, sampler=sampler, batch_size=d.val_batch_size, num_workers=d.workers)

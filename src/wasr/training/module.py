@@ -11,15 +11,16 @@ from ..errors import InputError
 from ..models import build_model, get_config
 from ..models.memory_format import channels_last
 from . import lean
+from .config import Trainer, TrainingConfig
 from .losses import CONVOLUTIONS, conv_weights, l2_penalty, wasr_loss
 from .plan import PolyDecay, group_rates
 
 
-def model_name(config: dict) -> str:
+def model_name(config: TrainingConfig) -> str:
     """The registered model to train: ``model.imu`` picks the variant with or without IMU input
     that the card pairs with ``model.name`` (``false``: WaSR_NOIMU)."""
-    name = config["model"]["name"]
-    imu = config["model"]["imu"]
+    name = config.model.name
+    imu = config.model.imu
     card = get_config(name)
     if imu is None or imu == card.imu:
         return name
@@ -65,19 +66,19 @@ def xavier_init(model: torch.nn.Module) -> None:
 
 
 class WaSRTraining(L.LightningModule):
-    def __init__(self, config: dict):
+    def __init__(self, config: TrainingConfig):
         super().__init__()
         self.config = config
-        self.save_hyperparameters({"config": config})
+        self.save_hyperparameters({"config": config.to_dict()})  # plain values: a checkpoint loads without pickle
         self.name = model_name(config)
-        m = config["model"]
-        backbone = m["backbone_weights"] if not m["weights"] else None
-        self.model = build_model(self.name, weights=m["weights"], backbone_weights=backbone,
-                                 backbone_grad_steps=m["backbone_grad_steps"])  # a temporal model's (config checked)
-        if m["decoder_init"] == "xavier" and not m["weights"]:
+        m = config.model
+        backbone = m.backbone_weights if not m.weights else None
+        self.model = build_model(self.name, weights=m.weights, backbone_weights=backbone,
+                                 backbone_grad_steps=m.backbone_grad_steps)  # a temporal model's (config checked)
+        if m.decoder_init == "xavier" and not m.weights:
             xavier_init(self.model)
-        self._lean(config["trainer"])
-        if config["loss"]["separation_weight"] and not self.model.config.aux:
+        self._lean(config.trainer)
+        if config.loss.separation_weight and not self.model.config.aux:
             raise InputError(f"{self.name} hands on no encoder features for the separation loss: "
                              "set loss.separation_weight: 0")
         self.progress = {"batches": 0}  # shared with the ResumableLoader
@@ -85,16 +86,16 @@ class WaSRTraining(L.LightningModule):
         self.best_by = best_metric(self.model.config)
         self._confusion = torch.zeros(len(self.classes), len(self.classes), dtype=torch.long)
 
-    def _lean(self, t: dict) -> None:
+    def _lean(self, t: Trainer) -> None:
         """The ``trainer.channels_last``, ``trainer.checkpointing`` and ``trainer.compile`` options."""
-        if t["channels_last"]:
+        if t.channels_last:
             channels_last(self.model)
-        if t["checkpointing"]:
+        if t.checkpointing:
             if not lean.checkpoint_model(self.model):
                 raise InputError(f"trainer.checkpointing: {self.name}'s encoder is no ResNet (with residual stages "
                                  "layer1 ... layer4) to checkpoint; set it to false")
             lean.map_large_allocations()
-        if t["compile"]:
+        if t.compile:
             self.model.compile()
 
     def forward(self, image, imu=None, state=None):
@@ -102,14 +103,14 @@ class WaSRTraining(L.LightningModule):
 
     def _loss(self, batch):
         image = batch["image"]
-        if self.config["trainer"]["channels_last"]:
+        if self.config.trainer.channels_last:
             image = lean.channels_last_input(image)
         out = self(image, batch.get("imu"), batch.get("context"))  # what the card names: training.data
-        loss = self.config["loss"]
-        parts = wasr_loss(out, batch["labels"], self.model.config, loss["separation_weight"], loss["gamma"],
-                          loss["normalization"])
-        if loss["l2"]:
-            parts["loss"] = parts["loss"] + l2_penalty(conv_weights(self.model), loss["l2"])
+        loss = self.config.loss
+        parts = wasr_loss(out, batch["labels"], self.model.config, loss.separation_weight, loss.gamma,
+                          loss.normalization)
+        if loss.l2:
+            parts["loss"] = parts["loss"] + l2_penalty(conv_weights(self.model), loss.l2)
         return out, parts
 
     def on_train_batch_start(self, batch, batch_idx):
@@ -156,16 +157,16 @@ class WaSRTraining(L.LightningModule):
         accumulation, times the epochs, bounded by ``trainer.max_steps``; it is read in
         :meth:`on_train_start`.
         """
-        o = self.config["optim"]
-        groups = parameter_groups(self.model, o["lr"], o["decoder_lr_mult"], o["bias_lr_mult"])
-        optimizer = torch.optim.RMSprop(groups, lr=o["lr"], alpha=o["alpha"], momentum=o["momentum"],
-                                        weight_decay=o["weight_decay"])
-        per_step = o["schedule"] == "step"
-        self._decay = PolyDecay(o["poly_power"], None if per_step else self.config["trainer"]["epochs"])
+        o = self.config.optim
+        groups = parameter_groups(self.model, o.lr, o.decoder_lr_mult, o.bias_lr_mult)
+        optimizer = torch.optim.RMSprop(groups, lr=o.lr, alpha=o.alpha, momentum=o.momentum,
+                                        weight_decay=o.weight_decay)
+        per_step = o.schedule == "step"
+        self._decay = PolyDecay(o.poly_power, None if per_step else self.config.trainer.epochs)
         schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, self._decay)
         return {"optimizer": optimizer,
                 "lr_scheduler": {"scheduler": schedule, "interval": "step" if per_step else "epoch"}}
 
     def on_train_start(self):
-        if self.config["optim"]["schedule"] == "step":
+        if self.config.optim.schedule == "step":
             self._decay.total = int(self.trainer.estimated_stepping_batches)

@@ -78,22 +78,22 @@ def group_rates(lr: float, decoder_mult: float, bias_mult: float) -> dict[str, f
 
 def plan(config: dict, training_images: int, world_size: int) -> Plan:
     """The budget ``config`` trains on ``training_images`` items with ``world_size`` processes."""
-    d, t, o = config["data"], config["trainer"], config["optim"]
-    samples = d["samples_per_epoch"] or training_images
+    d, t, o = config.data, config.trainer, config.optim
+    samples = d.samples_per_epoch or training_images
     per_process = -(-samples // world_size)
-    batch = d["batch_size"]
+    batch = d.batch_size
     batches = per_process // batch if per_process > batch else 1  # the loader drops a last partial batch
-    steps_per_epoch = math.ceil(batches / t["accumulate_batches"])
-    steps = steps_per_epoch * t["epochs"]
-    if t["max_steps"] > 0:
-        steps = min(steps, t["max_steps"])
-    power = o["poly_power"]
-    if o["schedule"] == "step":
+    steps_per_epoch = math.ceil(batches / t.accumulate_batches)
+    steps = steps_per_epoch * t.epochs
+    if t.max_steps > 0:
+        steps = min(steps, t.max_steps)
+    power = o.poly_power
+    if o.schedule == "step":
         first, last = poly(0, steps, power), poly(steps - 1, steps, power)
     else:
         last_epoch = -(-steps // steps_per_epoch) - 1
-        first, last = poly(0, t["epochs"], power), poly(last_epoch, t["epochs"], power)
+        first, last = poly(0, t.epochs, power), poly(last_epoch, t.epochs, power)
     rates = {name: (rate * first, rate * last)
-             for name, rate in group_rates(o["lr"], o["decoder_lr_mult"], o["bias_lr_mult"]).items()}
-    return Plan(training_images, samples, world_size, batch, t["accumulate_batches"], batches, steps_per_epoch,
-                t["epochs"], steps, o["schedule"], rates)
+             for name, rate in group_rates(o.lr, o.decoder_lr_mult, o.bias_lr_mult).items()}
+    return Plan(training_images, samples, world_size, batch, t.accumulate_batches, batches, steps_per_epoch,
+                t.epochs, steps, o.schedule, rates)

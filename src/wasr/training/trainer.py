@@ -18,6 +18,7 @@ from ..files import remove_stale_temporaries
 from ..models import Preprocess, build_model, get_config, save_weights
 from .augment import Augment
 from .checkpointing import AtomicCheckpointIO, BestCheckpoint, StepCheckpoint, resume_point
+from .config import TrainingConfig
 from .data import TrainingSet, WaSRData, checked, open_dataset
 from .history import MetricsHistory
 from .loggers import chosen_logger
@@ -48,57 +49,61 @@ class TrainResult:
         return lines + [f"{key:<18}{value:.4f}" for key, value in shown]
 
 
-def _datasets(config: dict, card):
-    d = config["data"]
-    train = checked(open_dataset(d["train"], card.imu, card.class_names, card.context), d["skip_bad"], "training")
+def _datasets(config: TrainingConfig, card):
+    d = config.data
+    train = checked(open_dataset(d.train.to_dict(), card.imu, card.class_names, card.context), d.skip_bad,
+                    "training")
     val = None
-    if d["val"] and (d["val"].get("root") or d["val"].get("image_dir")):
-        val = checked(open_dataset(d["val"], card.imu, card.class_names, card.context), d["skip_bad"], "validation")
-    augment = Augment.from_config(config["augment"])
-    preprocess = Preprocess(card, d["size"])  # data.size null: the card's working size
-    return (TrainingSet(train, preprocess, augment, config["seed"]),
-            TrainingSet(val, preprocess, None, config["seed"]) if val is not None else None)
+    if d.val and (getattr(d.val, "root", None) or getattr(d.val, "image_dir", None)):
+        val = checked(open_dataset(d.val.to_dict(), card.imu, card.class_names, card.context), d.skip_bad,
+                      "validation")
+    augment = Augment.from_config(config.augment.to_dict())
+    preprocess = Preprocess(card, d.size)  # data.size null: the card's working size
+    return (TrainingSet(train, preprocess, augment, config.seed),
+            TrainingSet(val, preprocess, None, config.seed) if val is not None else None)
 
 
-def _trainer(config: dict, **extra) -> L.Trainer:
+def _trainer(config: TrainingConfig, **extra) -> L.Trainer:
     """The Lightning trainer of ``config`` (``extra``: callbacks, loggers, ...); settings this
     machine cannot run (no GPU, an unknown strategy) are an :class:`InputError`."""
-    t = config["trainer"]
+    t = config.trainer
     try:
         return L.Trainer(
-            max_epochs=t["epochs"], max_steps=t["max_steps"],
-            max_time=timedelta(minutes=t["max_minutes"]) if t["max_minutes"] else None, precision=t["precision"],
-            accelerator=t["accelerator"], devices=t["devices"], num_nodes=t["num_nodes"], strategy=t["strategy"],
-            accumulate_grad_batches=t["accumulate_batches"], use_distributed_sampler=False,
-            log_every_n_steps=t["log_every_steps"], check_val_every_n_epoch=t["val_every_epochs"],
+            max_epochs=t.epochs, max_steps=t.max_steps,
+            max_time=timedelta(minutes=t.max_minutes) if t.max_minutes else None, precision=t.precision,
+            accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=t.strategy,
+            accumulate_grad_batches=t.accumulate_batches, use_distributed_sampler=False,
+            log_every_n_steps=t.log_every_steps, check_val_every_n_epoch=t.val_every_epochs,
             num_sanity_val_steps=0, enable_model_summary=False, **extra)
     except (ValueError, TypeError, MisconfigurationException) as e:
-        raise InputError(f"trainer (accelerator {t['accelerator']}, devices {t['devices']}, strategy "
-                         f"{t['strategy']}): {e}") from None
+        raise InputError(f"trainer (accelerator {t.accelerator}, devices {t.devices}, strategy "
+                         f"{t.strategy}): {e}") from None
 
 
-def training_plan(config: dict) -> Plan:
+def training_plan(config: TrainingConfig) -> Plan:
     """What ``config`` would train on this machine (the training set is listed, not checked)."""
     card = get_config(model_name(config))
-    trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    images = len(open_dataset(config["data"]["train"], card.imu, card.class_names, card.context))
+    with quiet_libraries():
+        trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    entry = config.data.train.to_dict()
+    images = len(open_dataset(entry, card.imu, card.class_names, card.context))
     if not images:
-        raise DatasetError(f"data.train: the training set at {config['data']['train']} holds no images")
+        raise DatasetError(f"data.train: the training set at {entry} holds no images")
     return plan(config, images, trainer.world_size)
 
 
-def planned_config(config: dict) -> str:
+def planned_config(config: TrainingConfig) -> str:
     """``wasr train --print-config``: ``config`` as YAML, then its :func:`training_plan` as ``#`` comments."""
     import yaml
 
     budget = training_plan(config)
-    return "\n".join([yaml.safe_dump(config, sort_keys=False).rstrip(), "# plan",
+    return "\n".join([yaml.safe_dump(config.to_dict(), sort_keys=False).rstrip(), "# plan",
                       *(f"# {line}" for line in budget.lines())])
 
 
-def train(config: dict, resume: bool = False) -> TrainResult:
+def train(config: TrainingConfig, resume: bool = False) -> TrainResult:
     """Train as ``config`` says; with ``resume`` continue from ``<output>/checkpoints/last.ckpt``."""
-    output = Path(config["output"]).expanduser()  # relative to where the run starts
+    output = Path(config.output).expanduser()  # relative to where the run starts
     checkpoints = output / "checkpoints"
     last = checkpoints / "last.ckpt"
     if resume and not last.is_file():
@@ -108,10 +113,10 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     if output.is_dir():
         remove_stale_temporaries(output)  # left by a run killed while writing
     card = get_config(model_name(config))
-    start = resume_point(checkpoints, config, best_metric(card)) if resume else None
-    L.seed_everything(config["seed"], workers=True, verbose=False)
+    start = resume_point(checkpoints, config.to_dict(), best_metric(card)) if resume else None
+    L.seed_everything(config.seed, workers=True, verbose=False)
     train_set, val_set = _datasets(config, card)
-    t = config["trainer"]
+    t = config.trainer
     module = WaSRTraining(config)
     data = WaSRData(config, train_set, val_set, module.progress)
 
@@ -120,13 +125,13 @@ def train(config: dict, resume: bool = False) -> TrainResult:
     callbacks = [] if val_set is None else [BestCheckpoint(checkpoints, module.best_by, start.best_score if start else None)]
     callbacks.append(ModelCheckpoint(dirpath=checkpoints, filename="epoch{epoch:03d}", auto_insert_metric_name=False,
                                      save_top_k=-1, every_n_epochs=1, save_last=True, enable_version_counter=False))
-    if t["checkpoint_every_steps"]:
-        callbacks.append(StepCheckpoint(checkpoints, t["checkpoint_every_steps"]))
-    loggers = [MetricsHistory(output / "logs", start.step if start else None), *chosen_logger(t["logger"], output)]
+    if t.checkpoint_every_steps:
+        callbacks.append(StepCheckpoint(checkpoints, t.checkpoint_every_steps))
+    loggers = [MetricsHistory(output / "logs", start.step if start else None), *chosen_logger(t.logger, output)]
     with quiet_libraries():
         trainer = _trainer(config, callbacks=list(callbacks), logger=loggers, plugins=[AtomicCheckpointIO()],
-                           enable_progress_bar=t["progress"], default_root_dir=output)
-        if t["sync_batchnorm"] and trainer.world_size > 1:
+                           enable_progress_bar=t.progress, default_root_dir=output)
+        if t.sync_batchnorm and trainer.world_size > 1:
             module.model = synchronise_batch_norm(module.model, isinstance(trainer.accelerator, CPUAccelerator))
         trainer.fit(module, datamodule=data, ckpt_path=str(last) if resume else None)
 
