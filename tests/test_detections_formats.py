@@ -123,3 +123,13 @@ def test_frame_is_text_in_every_detections_file(detector, frames, tmp_path):
     """Images name their frames by text; videos and bags too (tests/test_sources.py, tests/test_predict_bag.py)."""
     predict(detector, PredictSpec(frames, tmp_path / "images"))
     assert [r["frame"] for r in records(tmp_path / "images")] == ["000", "001", "sub/002"]
+
+
+def test_a_ros2_node_takes_the_same_min_area_and_edge_tolerance_defaults():
+    from wasr.inference.ros2 import NodeSpec
+    from wasr.postprocess import EDGE_TOLERANCE, MIN_AREA
+
+    assert (NodeSpec().min_area, NodeSpec().edge_tolerance) == (MIN_AREA, EDGE_TOLERANCE) == (25.0, 1.0)
+    assert PredictSpec(".", "out").min_area == MIN_AREA
+    with pytest.raises(InputError, match="--min-area -2: give the smallest obstacle box's area in pixels"):
+        NodeSpec(min_area=-2)
