@@ -143,7 +143,7 @@ def transport(frames: int = 30) -> dict:
             "detector -> subscriber (1280x720 mono8 labels)": percentiles(np.array(outbound) / 1e9)}
 
 
-def live(model: str, fps: float, seconds: float, backend: str) -> dict:
+def live(model: str, fps: float, seconds: float, backend: str, pacing: str) -> dict:
     """``wasr ros2`` in its own process; images (640x480), IMU and CameraInfo from here; labels read here."""
     from wasr.data.synthetic import generate_sequence
     from wasr.geometry.calibration import Calibration
@@ -164,7 +164,8 @@ def live(model: str, fps: float, seconds: float, backend: str) -> dict:
     participant.reader("/wasr/labels", ros.IMAGE, lambda m: arrived.setdefault(ros.stamp_ns(m.header), time.time_ns()),
                        print, qos=dds.LATEST)
     node = subprocess.Popen([sys.executable, "-m", "wasr", "ros2", "--random-weights", "--model", model, "--backend",
-                             backend, "--imu-topic", "/imu/data", "--camera-info-topic", "/camera/camera_info"],
+                             backend, "--imu-topic", "/imu/data", "--camera-info-topic", "/camera/camera_info",
+                             "--pacing", pacing],
                             env={**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": str(os.cpu_count())},
                             stdout=subprocess.PIPE, text=True)
     stop = threading.Event()
@@ -200,7 +201,7 @@ def live(model: str, fps: float, seconds: float, backend: str) -> dict:
         print(node.communicate(timeout=30)[0].strip(), file=sys.stderr)
         participant.close()
     counted = {s: arrived[s] - s for s in published if s in arrived}
-    return {"model": model, "backend": backend, "inference_alone_ms": round(1e3 * inference, 1), "camera_fps": fps,
+    return {"model": model, "backend": backend, "pacing": pacing, "inference_alone_ms": round(1e3 * inference, 1), "camera_fps": fps,
             "seconds": seconds, "input": "640x480 rgb8",
             "frames_published": len(published), "frames_out": len(counted),
             "fps_out": round(len(counted) / seconds, 2), "drop_rate": round(1 - len(counted) / len(published), 3),
@@ -215,12 +216,14 @@ def main() -> None:
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--fps", type=float, default=10.0)
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--pacing", default="fresh", choices=["fresh", "newest"])
     options = parser.parse_args()
     if options.what == "child":
         publisher(options.args[0], int(options.args[1]), float(options.args[2]))
         return
     result = {"codec": codec, "transport": lambda: codec() | transport(),
-              "live": lambda: live(options.model, options.fps, options.seconds, options.backend)}[options.what]()
+              "live": lambda: live(options.model, options.fps, options.seconds, options.backend,
+                                   options.pacing)}[options.what]()
     print(json.dumps(result, indent=1))
 
 

@@ -10,7 +10,8 @@ import typer
 from ..evaluation.options import OffsetSource
 from .app import app
 from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, FRAME_TIMES, HOR, IMU_LOG,
-                      IMU_ROTATION, IMU_UNITS, MAX_GAP, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL,
+                      IMU_ROTATION, IMU_UNITS, MAX_GAP, MIN_AREA, MODEL, MODS_JSON, OFFSETS, OUT, PITCH, PITCH_OFFSET,
+                      QUANTIZED, RANDOM_WEIGHTS, ROLL,
                       ROLL_OFFSET, RUN, SEQUENCE, SIZE, SRC, WEIGHTS, Backend, Device, MaskColours, SourceLayout,
                       Units, angle_options, live_view, open_detector, parse_size)
 from .progress import progress_bar
@@ -62,6 +63,10 @@ def predict(
     masks: bool = typer.Option(False, help="video, camera, stream: also write each frame's mask (in --palette)",
                                rich_help_panel=OUT),
     edge_tolerance: float = EDGE_TOLERANCE,
+    min_area: float = MIN_AREA,
+    coco: Optional[Path] = typer.Option(None, help="also write the obstacles to this COCO file (images, categories "
+                                        "and annotations with a score), whole at the end of the run",
+                                        rich_help_panel=OUT),
     foxglove: Optional[str] = FOXGLOVE,
     image_topic: Optional[str] = typer.Option(None, help="bag: the sensor_msgs/Image or CompressedImage topic",
                                               rich_help_panel=BAG),
@@ -100,13 +105,14 @@ def predict(
                    imu_topic=imu_topic, camera_info_topic=camera_info_topic, imu_rotation=imu_rotation,
                    stride=stride, max_frames=max_frames, palette=palette.value, overlay=overlay, masks=masks,
                    layout=source_layout.value, overwrite=overwrite, max_pixels=max_pixels,
-                   edge_tolerance=edge_tolerance)
+                   edge_tolerance=edge_tolerance, min_area=min_area)
     if len(sources) > 1 or ray or shard_frames:
         from ..errors import InputError
         from ..inference.many import DetectorOptions, predict_many
 
-        if foxglove:
-            raise InputError("--foxglove serves the view of one run: give one source, without --ray or "
+        single = [o for o, v in (("--foxglove", foxglove), ("--coco", coco)) if v]
+        if single:
+            raise InputError(f"{' and '.join(single)}: for the run of one source; give one, without --ray or "
                              "--shard-frames")
         detector = DetectorOptions(name, weights, backend.value, device.value, parse_size(size) if size else None,
                                    str(quantized) if quantized else None)
@@ -115,7 +121,7 @@ def predict(
                                 shard_frames=shard_frames, progress=progress, **options)
         _finish(*many.summary())
         return
-    spec = PredictSpec.from_options(sources[0], out, **options, foxglove=foxglove)
+    spec = PredictSpec.from_options(sources[0], out, **options, foxglove=foxglove, coco=coco)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
     detector = open_detector(name, weights, backend, device, size, quantized)
     if foxglove:

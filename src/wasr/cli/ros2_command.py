@@ -9,9 +9,9 @@ import typer
 
 from ..inference.sources.topics import PACINGS
 from .app import EXIT_AT_ONCE, app
-from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, HOR, MAX_GAP, MODEL, PITCH_OFFSET,
-                      QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS, Backend, Device,
-                      _choices, live_view, open_detector)
+from .options import (BACKEND, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE, FOXGLOVE, HOR, MAX_GAP, MIN_AREA, MODEL,
+                      PITCH_OFFSET, QUANTIZED, RANDOM_WEIGHTS, ROLL_OFFSET, RUN, SIZE, TOPIC_IMU_ROTATION, WEIGHTS,
+                      Backend, Device, _choices, live_view, open_detector)
 from .progress import progress_bar
 
 TOPICS, OUTPUTS = "Topics", "Outputs"  # panels
@@ -49,6 +49,7 @@ def ros2(
                                           "stop", rich_help_panel=OUTPUTS),
     foxglove: Optional[str] = FOXGLOVE,
     edge_tolerance: float = EDGE_TOLERANCE,
+    min_area: float = MIN_AREA,
     max_frames: Optional[int] = typer.Option(None, min=1, help="stop after this many frames (default: run until "
                                              "Ctrl-C or SIGTERM)", rich_help_panel=RUN),
     pacing: Pacing = typer.Option("fresh", help="fresh: when the newest image is older than a third of the camera's "
@@ -69,7 +70,7 @@ def ros2(
     spec = NodeSpec.from_options(image_topic, camera_info_topic, imu_topic, calib, imu_rotation, roll_offset,
                                  pitch_offset, max_gap, camera_height, clock_offset, namespace=namespace,
                                  frame_id=frame_id, record=record, foxglove=foxglove, max_frames=max_frames,
-                                 edge_tolerance=edge_tolerance, pacing=pacing.value)
+                                 edge_tolerance=edge_tolerance, min_area=min_area, pacing=pacing.value)
     spec.check(get_config(name))  # topics the model cannot use: before it is built
     dds.require()  # so is a missing binding
     node = Node(open_detector(name, weights, backend, device, size, quantized), spec)

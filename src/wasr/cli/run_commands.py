@@ -50,7 +50,7 @@ def train(
     settings = load_config(config, ctx.args)
     if print_config:
         lines = [planned_config(settings)]
-    elif on_terminal() or not settings["trainer"]["progress"]:  # Lightning's bar, or none
+    elif on_terminal() or not settings.trainer.progress:  # Lightning's bar, or none
         lines = run_training(settings, resume=resume).lines()
     else:
         with progress_bar("training", "steps") as progress:

@@ -23,11 +23,12 @@ import numpy as np
 
 from ..data import ros_messages as ros
 from ..errors import InputError
+from ..postprocess import EDGE_TOLERANCE, MIN_AREA
 from . import loop
 from .runs import PredictRun
 from .sources.bag import BagOptions
 from .sources.topics import PACINGS
-from .spec import check_edge_tolerance
+from .spec import check_edge_tolerance, check_min_area
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS 2 name's tokens
@@ -40,8 +41,9 @@ class NodeSpec:
     ``record`` (an ``.mcap`` file), ``foxglove`` (``[HOST:]PORT`` of a live view, :mod:`.sinks.foxglove`),
     ``max_frames`` (None: until stopped), ``silent_s`` (no image for this long is reported), ``imu_wait_s``
     (how long a frame waits for the IMU sample after its stamp), ``edge_tolerance`` (the water edge simplified
-    to this many pixels in every output; 0: a vertex per column), ``pacing`` (``fresh``: wait for the next image
-    rather than start on a stale one; ``newest``: take the newest at once; :mod:`.sources.topics`)."""
+    to this many pixels in every output; 0: a vertex per column), ``min_area`` (smaller obstacle boxes, in
+    pixels, are dropped), ``pacing`` (``fresh``: wait for the next image rather than start on a stale one;
+    ``newest``: take the newest at once; :mod:`.sources.topics`)."""
 
     topics: BagOptions = field(default_factory=lambda: BagOptions("/camera/image_raw"))
     namespace: str = "wasr"
@@ -51,7 +53,8 @@ class NodeSpec:
     max_frames: int | None = None
     silent_s: float = 2.0
     imu_wait_s: float = 0.2
-    edge_tolerance: float = 0.0
+    edge_tolerance: float = EDGE_TOLERANCE
+    min_area: float = MIN_AREA
     pacing: str = "fresh"
 
     def __post_init__(self):
@@ -68,6 +71,7 @@ class NodeSpec:
         if self.max_frames is not None and self.max_frames < 1:
             raise InputError(f"--max-frames {self.max_frames}: give 1 or more")
         check_edge_tolerance(self.edge_tolerance)
+        check_min_area(self.min_area)
         if self.foxglove is not None:
             from .sinks.foxglove import address
 
@@ -155,7 +159,7 @@ class Node:
                         progress(count, total)
 
                 try:
-                    return loop.run(self.detector, source, sinks, stop, handled)
+                    return loop.run(self.detector, source, sinks, stop, handled, spec.min_area)
                 finally:
                     done.set()
                     reporter.join()

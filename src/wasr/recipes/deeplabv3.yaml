@@ -64,6 +64,7 @@ trainer:
   log_every_steps: 10
   val_every_epochs: 1
   progress: true
+  logger: csv  # csv, tensorboard, mlflow or wandb (each but csv an extra)
   channels_last: false
   checkpointing: false
   compile: false

@@ -24,7 +24,7 @@ class Target:
     file name) and frame rate (``fps``: a video's over the stride; None for a live source), and the water
     edge's tolerance in pixels (:meth:`wasr.postprocess.Scene.to_dict`); ``folder``: the open
     :class:`~wasr.outputs.OutputFolder` of ``out``, whose :meth:`~wasr.outputs.OutputFolder.owns` says what a
-    sink may delete."""
+    sink may delete; ``coco``: the COCO file's path (:mod:`.coco`)."""
 
     out: Path
     resume: str
@@ -34,6 +34,7 @@ class Target:
     fps: float | None = None
     edge_tolerance: float = 0.0
     folder: object = None
+    coco: Path | None = None
 
     @property
     def staged(self) -> bool:
