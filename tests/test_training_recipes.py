@@ -529,7 +529,7 @@ def test_a_config_naming_no_recipe_must_say_where_the_encoder_starts(mastr, tmp_
     printed = yaml.safe_load(stated.output)
     published = load_config("wasr_pytorch", [f"data.train.root={mastr}", "data.val=null"])
     for group in ("optim", "loss", "augment"):  # the defaults: the published recipe's optimizer, loss, augmentation
-        assert printed[group] == published[group]
+        assert printed[group] == published.to_dict()[group]
 
 
 def test_the_published_split_lists_ship_with_the_package(tmp_path):
