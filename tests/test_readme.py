@@ -1,4 +1,4 @@
-"""The README's commands: every `wasr` line parses against the real CLI, and the walk-through runs."""
+"""The README's and docs/'s commands: every `wasr` line parses against the real CLI, and the walk-through runs."""
 
 import re
 import shlex
@@ -14,9 +14,13 @@ from wasr.cli import app
 ROOT = Path(__file__).resolve().parents[1]
 
 
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
 def readme_commands() -> list[list[str]]:
-    """Every `wasr ...` command in the README's shell blocks, continuation lines joined, comments dropped."""
-    text = (ROOT / "README.md").read_text()
+    """Every `wasr ...` command in the shell blocks of the README and docs/, continuation lines joined, comments
+    dropped."""
+    text = "\n".join(page.read_text() for page in PAGES)
     commands = []
     for block in re.findall(r"```(?:bash|sh)\n(.*?)```", text, re.S):
         for line in block.replace("\\\n", " ").splitlines():
@@ -24,6 +28,15 @@ def readme_commands() -> list[list[str]]:
             if words and words[0] == "wasr":
                 commands.append(words[1:])
     return commands
+
+
+def test_the_readme_is_short_and_links_every_page_of_docs():
+    """A newcomer's README (under 300 lines) that leads to every reference page, and every link it has resolves."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) < 300
+    links = set(re.findall(r"\]\(([^)#]+)\)", text))
+    assert {f"docs/{page.name}" for page in PAGES[1:]} <= links
+    assert all((ROOT / link).exists() for link in links), sorted(link for link in links if not (ROOT / link).exists())
 
 
 def test_the_readme_shows_the_commands_users_need():
