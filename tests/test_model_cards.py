@@ -101,7 +101,8 @@ def test_wasr_models_prints_the_table_and_a_whole_card():
 def test_describe_models_is_wasr_models_and_an_unknown_name_is_an_input_error():
     table = describe_models("wasr_resnet101*").splitlines()
     assert [row.split()[0] for row in table[1:]] == list_models("wasr_resnet101*")
-    assert describe_models("none_such*").splitlines() == table[:1]
+    with pytest.raises(InputError, match="no model matches 'none_such\\*'; models: wasr_resnet101, "):
+        describe_models("none_such*")  # a pattern that matches none is said, not an empty table
     parameters = sum(p.numel() for p in build_model("wasr_resnet18").parameters())
     assert describe_models("wasr_resnet18").endswith(f"\n  parameters    {parameters:,}")
     with pytest.raises(InputError, match="unknown model 'wasr_resnet18_imuu'. Did you mean"):

@@ -111,7 +111,7 @@ def export_onnx(model: str, out, weights=None, size: tuple[int, int] | None = No
     path = onnx_path(out, model)
     _temporary(path).unlink()  # before the (slow) build
     file = weights_file(model, weights) if weights is not None else None
-    return export_network(build_model(model, weights=file), path, size, dynamic_size, opset, file)
+    return export_network(build_model(model, weights=weights), path, size, dynamic_size, opset, file)
 
 
 def write_onnx(net: torch.nn.Module, path, size: tuple[int, int] | None = None, dynamic_size: bool = False,

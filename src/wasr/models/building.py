@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from ..errors import InputError
-from .checkpoints import CheckpointError, layout_problems, load_strict, read_state_dict
+from .checkpoints import CheckpointError, UnreadableCheckpoint, layout_problems, load_strict, read_state_dict
 from .encoders import PRETRAINED, pretrained_state_dict, pretrained_weights
 from .registry import PUBLISHED, builder, get_config, list_models, weights_file
 
@@ -103,13 +103,10 @@ def build_model(name: str, weights: str | os.PathLike | None = None,
     elif backbone_weights is not None and backbone_weights != "imagenet":
         load_backbone_weights(model.backbone, backbone_weights)
     if weights is not None:
-        from .hub import cache_path
-
-        path = weights_file(name, weights)  # a caller may have resolved "published" to the download already
-        published = str(weights) == PUBLISHED or (config.weights is not None and Path(path) == cache_path(config))
+        path, published = weights_file(name, weights), str(weights) == PUBLISHED
         try:
             load_weights(model, path, dtypes=published and config.weights.sha256 is None)
-        except CheckpointError as e:
+        except UnreadableCheckpoint as e:  # one that reads but does not fit is no damaged download: kept
             if not published:
                 raise
             Path(path).unlink(missing_ok=True)  # our own download, cut short or damaged: never used again

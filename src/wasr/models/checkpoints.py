@@ -35,6 +35,10 @@ class CheckpointError(InputError):
     """A checkpoint file cannot be read, or does not fit the model it is loaded into."""
 
 
+class UnreadableCheckpoint(CheckpointError):
+    """A file that is no checkpoint at all (cut short, damaged, of another format)."""
+
+
 def _check_file(path: Path) -> None:
     if path.is_dir():
         raise CheckpointError(f"{path}: a folder, not a checkpoint file")
@@ -114,7 +118,7 @@ def load_untrusted(path: str | os.PathLike, mmap: bool = False) -> object:
             f"{f' ({named.group(1)})' if named else ''}, and unpickling an untrusted file can run "
             "code") from None
     except Exception as e:  # torch raises RuntimeError, EOFError, zipfile errors ... on damaged files
-        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint ({e})") from None
+        raise UnreadableCheckpoint(f"{path}: not a readable PyTorch or safetensors checkpoint ({e})") from None
 
 
 def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
@@ -127,11 +131,11 @@ def read_state_dict(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], d
                 metadata = dict(f.metadata() or {})
                 state = {k: f.get_tensor(k) for k in f.keys()}
         except Exception as e:  # safetensors raises its own error types
-            raise CheckpointError(f"{path}: not a readable safetensors file ({e})") from e
+            raise UnreadableCheckpoint(f"{path}: not a readable safetensors file ({e})") from e
         return _unwrap(state, path), metadata
     if not _is_torch_file(path):
-        raise CheckpointError(f"{path}: not a readable PyTorch or safetensors checkpoint "
-                              "(neither a torch.save zip archive nor a safetensors file)")
+        raise UnreadableCheckpoint(f"{path}: not a readable PyTorch or safetensors checkpoint "
+                                   "(neither a torch.save zip archive nor a safetensors file)")
     obj = load_untrusted(path)
     return _unwrap(obj, path), {}
 
