@@ -147,3 +147,15 @@ def test_a_ray_worker_asks_for_its_threads_and_a_gpu_when_its_model_runs_on_cuda
     from wasr.inference.cluster import resources
 
     assert resources(DetectorOptions("wasr_resnet18", device=device), 2) == wanted
+
+
+def test_a_live_view_or_a_coco_file_is_for_one_source_from_python_too(tmp_path):
+    """predict_many refuses what would have every task serve on one port or write one file over the others'."""
+    from wasr.errors import InputError
+    from wasr.inference.many import DetectorOptions, predict_many
+
+    for option in ({"coco": tmp_path / "all.json"}, {"foxglove": "127.0.0.1:0"}):
+        with pytest.raises(InputError, match=f"--{next(iter(option))}: for the run of one source"):
+            predict_many([tmp_path / "a", tmp_path / "b"], tmp_path / "out", DetectorOptions("wasr_resnet18"),
+                         **option)
+    assert not (tmp_path / "out").exists()

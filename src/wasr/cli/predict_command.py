@@ -105,15 +105,10 @@ def predict(
                    imu_topic=imu_topic, camera_info_topic=camera_info_topic, imu_rotation=imu_rotation,
                    stride=stride, max_frames=max_frames, palette=palette.value, overlay=overlay, masks=masks,
                    layout=source_layout.value, overwrite=overwrite, max_pixels=max_pixels,
-                   edge_tolerance=edge_tolerance, min_area=min_area)
+                   edge_tolerance=edge_tolerance, min_area=min_area, foxglove=foxglove, coco=coco)
     if len(sources) > 1 or ray or shard_frames:
-        from ..errors import InputError
         from ..inference.many import DetectorOptions, predict_many
 
-        single = [o for o, v in (("--foxglove", foxglove), ("--coco", coco)) if v]
-        if single:
-            raise InputError(f"{' and '.join(single)}: for the run of one source; give one, without --ray or "
-                             "--shard-frames")
         detector = DetectorOptions(name, weights, backend.value, device.value, parse_size(size) if size else None,
                                    str(quantized) if quantized else None)
         with progress_bar("predicting" + (f" on Ray ({workers} workers)" if ray else ""), "sources") as progress:
@@ -121,7 +116,7 @@ def predict(
                                 shard_frames=shard_frames, progress=progress, **options)
         _finish(*many.summary())
         return
-    spec = PredictSpec.from_options(sources[0], out, **options, foxglove=foxglove, coco=coco)
+    spec = PredictSpec.from_options(sources[0], out, **options)
     opened = prepare(spec, get_config(name))  # a bag's topics, a camera that fails: before the model is built
     detector = open_detector(name, weights, backend, device, size, quantized)
     if foxglove:

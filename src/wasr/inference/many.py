@@ -191,6 +191,10 @@ def predict_many(sources, out, detector: DetectorOptions, *, ray: str | None = N
 
     if workers < 1 or threads < 1:
         raise InputError(f"--workers {workers}, --worker-threads {threads}: both must be 1 or more")
+    single = [f"--{name}" for name in ("foxglove", "coco") if options.get(name) is not None]
+    if single:  # every task would serve on one port, or write one file over the others'
+        raise InputError(f"{' and '.join(single)}: for the run of one source; give one, without --ray or "
+                         "--shard-frames")
     if ray is not None:
         from .cluster import require
 

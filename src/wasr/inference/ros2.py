@@ -28,7 +28,7 @@ from . import loop
 from .runs import PredictRun
 from .sources.bag import BagOptions
 from .sources.topics import PACINGS
-from .spec import check_edge_tolerance, check_min_area
+from .spec import check_outputs
 
 log = logging.getLogger(__name__)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")  # a ROS 2 name's tokens
@@ -70,12 +70,7 @@ class NodeSpec:
                 raise InputError(f"--record {self.record}: the recording is an MCAP bag; name it FILE.mcap")
         if self.max_frames is not None and self.max_frames < 1:
             raise InputError(f"--max-frames {self.max_frames}: give 1 or more")
-        check_edge_tolerance(self.edge_tolerance)
-        check_min_area(self.min_area)
-        if self.foxglove is not None:
-            from .sinks.foxglove import address
-
-            address(self.foxglove)
+        check_outputs(self.edge_tolerance, self.min_area, self.foxglove)
         if self.pacing not in PACINGS:
             raise InputError(f"--pacing {self.pacing!r}: choose {' or '.join(PACINGS)}")
 

@@ -33,6 +33,16 @@ def check_min_area(area: float) -> None:
         raise InputError(f"--min-area {area:g}: give the smallest obstacle box's area in pixels, 0 or more")
 
 
+def check_outputs(edge_tolerance: float, min_area: float, foxglove: str | None) -> None:
+    """Refuse the options of a run's results (``wasr predict``'s and the live node's alike) that are none."""
+    check_edge_tolerance(edge_tolerance)
+    check_min_area(min_area)
+    if foxglove is not None:
+        from .sinks.foxglove import address
+
+        address(foxglove)
+
+
 @dataclass(frozen=True)
 class PredictSpec:
     """A run: the ``source`` (see :mod:`wasr.inference.sources`) into ``out``.
@@ -78,17 +88,12 @@ class PredictSpec:
             raise InputError(f"palette {self.palette!r}: choose one of {', '.join(PALETTES)}")
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
-        check_edge_tolerance(self.edge_tolerance)
-        check_min_area(self.min_area)
+        check_outputs(self.edge_tolerance, self.min_area, self.foxglove)
         if self.coco is not None:
             object.__setattr__(self, "coco", Path(self.coco))
             if self.layout == "mods":
                 raise InputError(f"--coco {self.coco}: --source-layout mods writes only the masks `wasr evaluate` "
                                  "reads, no obstacles")
-        if self.foxglove is not None:
-            from .sinks.foxglove import address
-
-            address(self.foxglove)
         if self.selection.first and (self.layout != "tree" or is_bag(self.source)
                                      or source_kind(self.source) != "images"):
             raise InputError(f"{self.source}: a run from a later frame on (first {self.selection.first}) is for "
