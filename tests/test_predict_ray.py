@@ -4,6 +4,7 @@ import psutil
 import pytest
 
 from test_predict_many import OPTIONS, inputs, tree_files  # noqa: F401 -- inputs: the sources' fixture
+from test_predict_mods_tree import SEQUENCES, masks, mods_set  # noqa: F401 -- mods_set: a MODS folder's fixture
 from wasr.inference import cluster
 from wasr.inference.many import predict_many
 
@@ -41,6 +42,14 @@ def test_on_ray_the_tree_is_the_one_process_run_s_and_a_failing_source_is_named(
     assert [(done, total) for done, total, _ in seen] == [(k, 6) for k in range(1, 7)]
     assert seen[-1][2] == pytest.approx(on_ray.frames_per_s, rel=0.5) and seen[-1][2] > 0
     assert local_ray.is_initialized()  # a Ray the run did not start is left running
+
+
+def test_on_ray_a_mods_folder_s_sequences_are_tasks_whose_masks_are_the_whole_run_s(local_ray, mods_set, tmp_path):
+    dataset, one, tree, _ = mods_set
+    run = predict_many([dataset], tmp_path / "ray", OPTIONS, ray="local", workers=2, layout="mods")
+    assert sorted(run.runs) == [f"mods/{s}" for s in SEQUENCES] and not run.failed and run.written == 6
+    assert masks(tmp_path / "ray" / "mods") == masks(one / "mods")  # the one process's run of the whole folder
+    assert tree_files(tmp_path / "ray") == tree_files(tree)  # manifests and sources too: predict_many's tree here
 
 
 def test_a_killed_worker_is_restarted_and_its_source_redone_whole(local_ray, tmp_path):

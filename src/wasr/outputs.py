@@ -62,9 +62,11 @@ def read_manifest(root) -> dict | None:
     return manifest if ok else None
 
 
-def write_sources(root, sources: dict[str, str]) -> None:
+def write_sources(root, sources: dict[str, str], folders: dict[str, str] | None = None) -> None:
     """List the runs of a tree of output folders (``wasr predict SOURCE...``) in ``root/SOURCES``:
-    {folder below ``root``: its source}.  A folder that holds one run's outputs is refused."""
+    {folder below ``root``: its source}, and ``folders``: {such a folder: the folder its files are in among
+    the outputs of its whole source} (a MODS sequence's run: its sequence).  A folder that holds one run's
+    outputs is refused."""
     root = Path(root)
     if root.exists() and not root.is_dir():
         raise InputError(f"{root}: is a file, not a folder; --out names the folder to write into")
@@ -72,19 +74,22 @@ def write_sources(root, sources: dict[str, str]) -> None:
         raise InputError(f"{root}: holds the outputs of one run ({MANIFEST}); several sources write a tree of "
                          "folders, one per source: choose another --out")
     root.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(root / SOURCES, json.dumps({"command": "predict", "sources": sources}, indent=1).encode())
+    record = {"command": "predict", "sources": sources, **({"folders": folders} if folders else {})}
+    write_bytes_atomic(root / SOURCES, json.dumps(record, indent=1).encode())
 
 
-def read_sources(root) -> dict[str, str] | None:
-    """The runs a tree of output folders lists (:func:`write_sources`); None when ``root`` is no such tree."""
+def read_sources(root) -> tuple[dict[str, str], dict[str, str]] | None:
+    """The runs a tree of output folders lists and their folders (:func:`write_sources`); None when ``root``
+    is no such tree."""
     try:
         record = json.loads((Path(root) / SOURCES).read_text())
     except (OSError, ValueError):
         return None
     sources = record.get("sources") if isinstance(record, dict) else None
-    if not isinstance(sources, dict):
+    folders = record.get("folders", {}) if isinstance(record, dict) else None
+    if not (isinstance(sources, dict) and isinstance(folders, dict)):
         raise InputError(f"{Path(root) / SOURCES}: not a list of sources that wasr predict wrote")
-    return sources
+    return sources, folders
 
 
 class OutputFolder:

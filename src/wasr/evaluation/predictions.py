@@ -34,25 +34,28 @@ MIN_SHARE = 0.05  # of the pixels in a palette's water and sky colours, for that
 class PredictionFiles:
     """The prediction files of a set: those below the folder ``root``, or, when ``root`` is a tree of
     runs that ``wasr predict SOURCE...`` wrote (its ``.wasr-sources.json``), the PNGs that the
-    sources' finished runs list in their manifests, by their paths below their run's folder;
+    sources' finished runs list in their manifests, by their paths below their run's folder (below their
+    whole source's, for a MODS sequence's run);
     ``unfinished`` names the sources whose run did not finish (their files are not read)."""
 
     def __init__(self, root):
         self.root, self.unfinished, self._index = Path(root), [], None
-        sources = read_sources(self.root)
-        if sources is None:
+        listed = read_sources(self.root)
+        if listed is None:
             return
-        self._index, owners = {}, {}
+        (sources, folders), self._index, owners = listed, {}, {}
         for name in sources:
             manifest = read_manifest(self.root / name)
             if manifest is None or manifest.get("complete") is not True:
                 self.unfinished.append(name)
                 continue
+            within = f"{folders[name]}/" if name in folders else ""
             for file in (f for f in manifest["files"] if f.endswith(".png")):
-                if file in self._index:
-                    raise EvaluationError(f"{self.root}: the sources {owners[file]} and {name} both hold {file}; "
-                                     "score each source's folder alone")
-                self._index[file], owners[file] = self.root / name / file, name
+                key = within + file
+                if key in self._index:
+                    raise EvaluationError(f"{self.root}: the sources {owners[key]} and {name} both hold {key}; "
+                                          "score each source's folder alone")
+                self._index[key], owners[key] = self.root / name / file, name
 
     def path(self, relative: str) -> Path:
         """The file of ``relative`` (``<sequence>/<frame>.png``); where a folder would hold it when there is none."""

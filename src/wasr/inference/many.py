@@ -6,7 +6,9 @@ matches) is a :class:`Task`: a :class:`~.spec.PredictSpec` whose ``out`` is ``OU
 source's file or folder name without its suffix), run by the one loop with the source's own
 sources and sinks, into an :class:`~wasr.outputs.OutputFolder` with its own manifest and lock.
 An image folder may be split into shards of N frames (``shard_frames``), each a task of its own,
-``OUT/<name>/<first>-<last>`` (positions among the kept frames).  Hence:
+``OUT/<name>/<first>-<last>`` (positions among the kept frames).  A MODS folder (``layout="mods"``) is a
+task per sequence, ``OUT/<name>/<sequence>``, which holds that sequence's masks where the run of the
+whole folder into ``OUT/<name>`` puts them.  Hence:
 
 - a task's folder holds what ``wasr predict SOURCE --out OUT/<name>`` would write;
 - a rerun resumes: a finished task is skipped, an unfinished one goes on as its source resumes
@@ -28,6 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..data.frames import ImageFiles, Selection, source_kind
+from ..data.mods import ModsLayout
 from ..data.rosbag import is_bag
 from ..errors import InputError
 from ..outputs import write_sources
@@ -103,6 +106,17 @@ def shards(task: Task, frames: int, card) -> list[Task]:
     return parts
 
 
+def sequences(task: Task) -> list[Task]:
+    """A MODS folder's task as one task per sequence that holds kept frames (see the module notes)."""
+    spec = task.spec
+    try:
+        kept = spec.selection.apply(ModsLayout(spec.source, coverage=False).frames)
+    except InputError:  # no MODS folder: the task fails when it runs, named, and the others run
+        return [task]
+    return [Task(f"{task.name}/{folder}", replace(spec, out=spec.out / folder, mods_sequence=folder))
+            for folder in dict.fromkeys(frame.sequence for frame in kept)]
+
+
 def plan(sources, out, card, make_spec: Callable[[str, Path], PredictSpec],
          shard_frames: int | None = None) -> list[Task]:
     """The tasks of ``sources`` into the tree ``out``: ``make_spec(source, folder)`` is each one's run;
@@ -117,7 +131,10 @@ def plan(sources, out, card, make_spec: Callable[[str, Path], PredictSpec],
                              "distinct names")
         named[name] = source
         task = Task(name, make_spec(source, out / name))
-        tasks.extend(shards(task, shard_frames, card) if shard_frames else [task])
+        if task.spec.layout == "mods":
+            tasks.extend(sequences(task))
+        else:
+            tasks.extend(shards(task, shard_frames, card) if shard_frames else [task])
     return tasks
 
 
@@ -202,7 +219,8 @@ def predict_many(sources, out, detector: DetectorOptions, *, ray: str | None = N
     started = time.perf_counter()
     tasks = plan(sources, out, get_config(detector.model),
                  lambda source, folder: PredictSpec.from_options(source, folder, **options), shard_frames)
-    write_sources(out, {task.name: task.spec.source for task in tasks})
+    write_sources(out, {task.name: task.spec.source for task in tasks},
+                  {task.name: task.spec.mods_sequence for task in tasks if task.spec.mods_sequence is not None})
     result = ManyRun(Path(out), len(tasks), started=started)
 
     def report(task: Task, seconds: float, run: PredictRun | None = None, error: str | None = None) -> None:

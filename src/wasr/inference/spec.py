@@ -78,6 +78,7 @@ class PredictSpec:
     min_area: float = MIN_AREA
     coco: Path | None = None
     foxglove: str | None = None
+    mods_sequence: str | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "source", str(self.source))
@@ -86,6 +87,9 @@ class PredictSpec:
             raise InputError(f"layout {self.layout!r}: choose tree or mods")
         if self.palette not in PALETTES:
             raise InputError(f"palette {self.palette!r}: choose one of {', '.join(PALETTES)}")
+        if self.mods_sequence is not None and self.layout != "mods":
+            raise InputError(f"sequence {self.mods_sequence!r}: a run of one sequence is for a MODS folder "
+                             "(--source-layout mods)")
         if self.max_pixels is not None and self.max_pixels < 1:
             raise InputError(f"max pixels {self.max_pixels}: give a positive number")
         check_outputs(self.edge_tolerance, self.min_area, self.foxglove)
