@@ -159,3 +159,46 @@ def test_a_live_view_or_a_coco_file_is_for_one_source_from_python_too(tmp_path):
             predict_many([tmp_path / "a", tmp_path / "b"], tmp_path / "out", DetectorOptions("wasr_resnet18"),
                          **option)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args, ray, sources", [
+    (["--ray", "{v0}"], "local", ["{v0}"]),  # a source after a bare --ray stays a source
+    (["{v0}", "--ray"], "local", ["{v0}"]),
+    (["{v0}", "--ray", "{v1}"], "local", ["{v0}", "{v1}"]),  # in their order
+    (["--ray", "--workers", "1", "{v0}"], "local", ["{v0}"]),
+    (["--ray", "local", "{v0}"], "local", ["{v0}"]),
+    (["--ray", "auto", "{v0}"], "auto", ["{v0}"]),
+    (["--ray=auto", "{v0}"], "auto", ["{v0}"]),
+    (["--ray", "ray://head:10001", "{v0}"], "ray://head:10001", ["{v0}"]),
+    (["--ray", "head:6379", "{v0}"], "head:6379", ["{v0}"]),
+    (["--ray", "here:1"], "local", ["here:1"]),  # HOST:PORT, but a file of that name is here: a source
+    (["{v0}"], None, ["{v0}"]),
+])
+def test_ray_alone_is_a_local_ray_and_the_word_after_it_is_its_address_only_when_it_is_one(
+        inputs, tmp_path, monkeypatch, args, ray, sources):
+    from wasr.inference import many
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "here:1").write_bytes(b"")
+    called = {}
+
+    def record(given, out, detector, ray=None, **_):
+        called.update(sources=list(given), ray=ray)
+        return many.ManyRun(out, 0, finished=1.0)
+
+    monkeypatch.setattr(many, "predict_many", record)
+    paths = {"v0": str(inputs / "v0.mp4"), "v1": str(inputs / "v1.mp4")}
+    result = CliRunner().invoke(app, ["predict", *(a.format(**paths) for a in args), "--out", str(tmp_path / "out"),
+                                      "--random-weights", "--model", "wasr_resnet18", "--shard-frames", "9"])
+    assert result.exit_code == 0, result.output
+    assert called == {"sources": [s.format(**paths) for s in sources], "ray": ray}
+
+
+def test_a_ray_address_that_is_none_is_refused_before_anything_is_written(inputs, tmp_path):
+    with pytest.raises(InputError, match=r"^--ray nowhere: give local, auto, ray://HOST:PORT or HOST:PORT \(or --ray "
+                       r"alone: a Ray started for the run\)$"):
+        predict_many([inputs / "v0.mp4"], tmp_path / "out", OPTIONS, ray="nowhere")
+    result = CliRunner().invoke(app, ["predict", str(inputs / "v0.mp4"), "--ray=nowhere", "--out",
+                                      str(tmp_path / "out"), "--random-weights", "--model", "wasr_resnet18"])
+    assert result.exit_code == 2 and "error: --ray nowhere: give local, auto, ray://HOST:PORT" in result.stderr
+    assert not (tmp_path / "out").exists()

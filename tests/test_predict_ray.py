@@ -52,6 +52,20 @@ def test_on_ray_a_mods_folder_s_sequences_are_tasks_whose_masks_are_the_whole_ru
     assert tree_files(tmp_path / "ray") == tree_files(tree)  # manifests and sources too: predict_many's tree here
 
 
+def test_the_command_line_s_bare_ray_runs_the_source_after_it_on_the_local_ray(local_ray, inputs, tmp_path):
+    from typer.testing import CliRunner
+
+    from wasr.cli import app
+
+    predict_many([inputs / "v0.mp4"], tmp_path / "here", OPTIONS)
+    result = CliRunner().invoke(app, ["predict", "--ray", str(inputs / "v0.mp4"), "--out", str(tmp_path / "ray"),
+                                      "--workers", "1", "--random-weights", "--model", "wasr_resnet18", "--size",
+                                      "64x48", "--backend", "torch", "--device", "cpu"])
+    assert result.exit_code == 0, result.output
+    assert f"wrote 3 frames of 1 of 1 sources to {tmp_path / 'ray'}" in result.stdout
+    assert tree_files(tmp_path / "ray") == tree_files(tmp_path / "here")
+
+
 def test_a_killed_worker_is_restarted_and_its_source_redone_whole(local_ray, tmp_path):
     """The worker is killed (SIGKILL) while it writes the video: Ray restarts it, the task runs again, and the
     video's folder is what one run in this process writes."""

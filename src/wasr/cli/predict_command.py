@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
+from typer.core import TyperCommand
 
 from ..evaluation.options import OffsetSource
 from .app import app
@@ -17,7 +18,23 @@ from .options import (BACKEND, BAG, CALIB, CLOCK_OFFSET, DEVICE, EDGE_TOLERANCE,
 from .progress import progress_bar
 
 
-@app.command()
+class _BareRay(TyperCommand):
+    """``--ray`` alone is ``--ray local``: the word after it is its address only when it is one
+    (:func:`~wasr.inference.cluster.takes_address`), so that a source after a bare ``--ray`` stays a source."""
+
+    def parse_args(self, ctx, args):
+        from ..inference.cluster import takes_address
+
+        args = list(args)
+        for i, arg in enumerate(args):
+            if arg == "--":
+                break
+            if arg == "--ray" and (i + 1 == len(args) or not takes_address(args[i + 1])):
+                args[i] = "--ray=local"
+        return super().parse_args(ctx, args)
+
+
+@app.command(cls=_BareRay)
 def predict(
     sources: List[str] = typer.Argument(..., metavar="SOURCE...", help="an image, a folder (recursive), a glob, a "
                                         "video, a camera (0, /dev/video0), a stream URL (rtsp://, http://), a ROS 2 "
@@ -79,9 +96,9 @@ def predict(
                                    "--out (only files wasr wrote are removed)", rich_help_panel=RUN),
     max_pixels: Optional[int] = typer.Option(None, min=1, help="refuse larger frames, before decoding them "
                                              "(default 64,000,000)", rich_help_panel=RUN),
-    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="run the sources on Ray: local (a Ray "
-                                      "started for the run, on 127.0.0.1), auto or ray://HOST:PORT (a running "
-                                      "cluster)", rich_help_panel=RUN),
+    ray: Optional[str] = typer.Option(None, "--ray", metavar="[ADDRESS]", help="run the sources on Ray: alone or "
+                                      "local, a Ray started for the run (on 127.0.0.1); auto, ray://HOST:PORT or "
+                                      "HOST:PORT, a running cluster", rich_help_panel=RUN),
     workers: int = typer.Option(2, min=1, help="--ray: workers, each holding one model", rich_help_panel=RUN),
     worker_threads: int = typer.Option(1, min=1, help="--ray: CPU threads of each worker", rich_help_panel=RUN),
     shard_frames: Optional[int] = typer.Option(None, min=1, help="split each image folder into tasks of this many "

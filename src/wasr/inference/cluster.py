@@ -13,11 +13,32 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import time
 from dataclasses import replace
+from pathlib import Path
 
 from ..errors import InputError, MissingPackage
 from .runs import describe
+
+
+#: ``--ray``'s addresses: a Ray started for the run, or Ray's address of a running cluster.
+ADDRESS = re.compile(r"local|auto|ray://\S+|[\w.-]+:\d+")
+ADDRESSES = "local, auto, ray://HOST:PORT or HOST:PORT"
+
+
+def check_address(address: str) -> None:
+    """Refuse a ``--ray`` that is no address of :data:`ADDRESS`."""
+    if not ADDRESS.fullmatch(address):
+        raise InputError(f"--ray {address}: give {ADDRESSES} (or --ray alone: a Ray started for the run)")
+
+
+def takes_address(word: str) -> bool:
+    """Is the word after a bare ``--ray`` its address?  ``local``, ``auto`` and ``ray://...`` are; ``HOST:PORT`` is
+    unless a file or folder has that name; anything else is a source."""
+    if word in ("local", "auto") or word.startswith("ray://"):
+        return True
+    return ADDRESS.fullmatch(word) is not None and not Path(word).exists()
 
 
 def require() -> None:

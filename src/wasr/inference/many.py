@@ -201,7 +201,7 @@ def predict_many(sources, out, detector: DetectorOptions, *, ray: str | None = N
 
     ``options``: the runs' options (:meth:`PredictSpec.from_options`, the same for every source);
     ``ray``: None runs the tasks here, one after the other; ``"local"`` starts a Ray for the run (on
-    127.0.0.1), anything else is Ray's address of a running cluster (``auto``, ``ray://host:port``);
+    127.0.0.1), ``auto``, ``ray://host:port`` or ``host:port`` is Ray's address of a running cluster;
     ``workers``: Ray actors, each with one Detector on ``threads`` CPU threads (or one GPU, device
     cuda); ``progress(sources done, sources, frames/s)`` after each source."""
     from ..models import get_config
@@ -213,8 +213,9 @@ def predict_many(sources, out, detector: DetectorOptions, *, ray: str | None = N
         raise InputError(f"{' and '.join(single)}: for the run of one source; give one, without --ray or "
                          "--shard-frames")
     if ray is not None:
-        from .cluster import require
+        from .cluster import check_address, require
 
+        check_address(ray)
         require()
     started = time.perf_counter()
     tasks = plan(sources, out, get_config(detector.model),
