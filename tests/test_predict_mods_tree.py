@@ -12,6 +12,7 @@ from test_predict_many import OPTIONS, tree_files
 from wasr.cli import app
 from wasr.data.synthetic import generate_sequence
 from wasr.data.synthetic.writers import write_mods
+from wasr.errors import InputError
 from wasr.inference.detector import Detector
 from wasr.inference.many import predict_many
 from wasr.inference.predict import predict
@@ -104,6 +105,25 @@ def test_a_failing_sequence_is_named_and_the_others_finish(mods_set, tmp_path):
     assert run.failed == {f"mods/{SEQUENCES[1]}": f"{other / 'mods' / SEQUENCES[1]}: holds 'wasr predict' outputs "
                           "made with other settings (size: [64, 48] -> [32, 24]); give --overwrite to replace them "
                           "(only the files wasr wrote there are removed), or choose another --out"}
+
+
+def test_a_folder_that_is_no_mods_folder_is_one_task_named_when_it_fails(mods_set, tmp_path):
+    dataset, _, _, _ = mods_set
+    (tmp_path / "empty").mkdir()
+    run = predict_many([tmp_path / "empty", dataset], tmp_path / "tree", OPTIONS, layout="mods", max_frames=1)
+    assert run.failed == {"empty": f"{tmp_path / 'empty'}: not a MODS folder (no mods.json)"}
+    assert sorted(run.runs) == [f"mods/{SEQUENCES[0]}"] and run.written == 1  # --max-frames 1: of the whole folder
+
+
+def test_a_run_of_one_sequence_is_for_a_mods_folder_and_one_of_its_sequences(mods_set, tmp_path):
+    dataset, _, _, _ = mods_set
+    with pytest.raises(InputError, match=r"^sequence 'synth01': a run of one sequence is for a MODS folder "
+                       r"\(--source-layout mods\)$"):
+        PredictSpec(dataset, tmp_path / "out", mods_sequence="synth01")
+    detector = Detector("wasr_resnet18", backend="torch", device="cpu", size=(64, 48))
+    with pytest.raises(InputError, match=f"^{dataset / 'mods.json'}: no sequence synth09; it has {SEQUENCES[0]}, "):
+        predict(detector, PredictSpec(dataset, tmp_path / "out", layout="mods", mods_sequence="synth09"))
+    assert not (tmp_path / "out").exists()
 
 
 def evaluate_cli(dataset, predictions, out, *more):

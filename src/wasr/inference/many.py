@@ -111,7 +111,7 @@ def sequences(task: Task) -> list[Task]:
     spec = task.spec
     try:
         kept = spec.selection.apply(ModsLayout(spec.source, coverage=False).frames)
-    except InputError:  # no MODS folder: the task fails when it runs, named, and the others run
+    except (InputError, OSError):  # no MODS folder: the task fails when it runs, named, and the others run
         return [task]
     return [Task(f"{task.name}/{folder}", replace(spec, out=spec.out / folder, mods_sequence=folder))
             for folder in dict.fromkeys(frame.sequence for frame in kept)]
