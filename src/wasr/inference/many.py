@@ -10,7 +10,8 @@ An image folder may be split into shards of N frames (``shard_frames``), each a 
 task per sequence, ``OUT/<name>/<sequence>``, which holds that sequence's masks where the run of the
 whole folder into ``OUT/<name>`` puts them.  Hence:
 
-- a task's folder holds what ``wasr predict SOURCE --out OUT/<name>`` would write;
+- a task's folder holds what ``wasr predict SOURCE --out OUT/<name>`` would write (a shard's or a
+  sequence's part of it);
 - a rerun resumes: a finished task is skipped, an unfinished one goes on as its source resumes
   (an image folder frame by frame, a video or a bag redone whole), also one whose worker died;
 - the tasks are listed in ``OUT/.wasr-sources.json`` (:func:`wasr.outputs.write_sources`), whose
