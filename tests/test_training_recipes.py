@@ -370,7 +370,7 @@ def test_relative_paths_resolve_against_the_file_or_the_working_directory(tmp_pa
 def test_the_recipes_ship_inside_the_package_and_are_called_by_name(tmp_path, monkeypatch):
     folder = Path(wasr.__file__).parent / "recipes"
     names = {"wasr_pytorch", "wasr_paper", "cpu_smoke", "ewasr", "deeplabv2", "deeplabv3", "deeplabv3plus",
-             "pspnet", "bisenet", "segnet", "wasrt_paper", "wasrt_cpu_smoke"}
+             "pspnet", "bisenet", "segnet", "wasrt_paper", "wasrt_cpu_smoke", "synthetic"}
     assert set(recipe_names()) == names == {p.stem for p in folder.glob("*.yaml")}
     package_data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     assert {p.stem for pattern in package_data["wasr"] for p in folder.parent.glob(pattern)} == names

@@ -122,11 +122,20 @@ class FolderEntry(_Group):
     mask_suffix: Text = "m"
 
 
-ENTRIES = {"mastr": MastrEntry, "lars": LarsEntry, "folder": FolderEntry}
+class SyntheticEntry(_Group):
+    """Scenes of ``wasr synth`` drawn as they are read: frame i of (seed, i) at ``size``, MaSTr1325-style."""
+
+    format: Literal["synthetic"]
+    frames: Int1 = 1000
+    seed: Int0 = 0
+    size: Size = None  # [width, height] the frames are drawn at; null: the working size (data.size)
+
+
+ENTRIES = {"mastr": MastrEntry, "lars": LarsEntry, "folder": FolderEntry, "synthetic": SyntheticEntry}
 #: The keys a ``data.train`` / ``data.val`` entry takes, per format.
 DATA_FORMATS = {name: tuple(entry.model_fields) for name, entry in ENTRIES.items()}
 _ENTRY_PATHS = ("root", "image_dir", "mask_dir", "imu_dir")
-Entry = Optional[Annotated[Union[MastrEntry, LarsEntry, FolderEntry], Field(discriminator="format")]]
+Entry = Optional[Annotated[Union[MastrEntry, LarsEntry, FolderEntry, SyntheticEntry], Field(discriminator="format")]]
 
 
 class Data(_Group):

@@ -23,11 +23,20 @@ def _path(value) -> Path | None:
     return None if value is None else Path(value).expanduser()
 
 
-def open_dataset(entry: dict, imu: bool, classes: tuple[str, ...] | None = None, context: int = 0):
-    """A dataset from a checked ``data.train``/``data.val`` entry: format mastr, lars or folder
-    (whose masks hold the ids of ``classes``, the model's); ``context``: the number of frames
-    before each image a temporal model takes (mastr and lars have them)."""
+def open_dataset(entry: dict, imu: bool, classes: tuple[str, ...] | None = None, context: int = 0,
+                 size: tuple[int, int] | None = None):
+    """A dataset from a checked ``data.train``/``data.val`` entry: format mastr, lars, folder
+    (whose masks hold the ids of ``classes``, the model's) or synthetic (drawn at the entry's size,
+    else ``size``, the working size); ``context``: the number of frames before each image a temporal
+    model takes (mastr, lars and synthetic have them)."""
     kind = entry.get("format", "mastr")
+    if kind == "synthetic":
+        from ..data.synthetic.dataset import SyntheticScenes
+
+        drawn = entry.get("size") or size
+        if drawn is None:
+            raise DatasetError("data format synthetic: give its size (or data.size) to draw the frames at")
+        return SyntheticScenes(entry.get("frames", 1000), entry.get("seed", 0), tuple(drawn), imu, context)
     if kind == "mastr":
         root = _path(entry.get("root"))
         if root is None:
@@ -41,7 +50,7 @@ def open_dataset(entry: dict, imu: bool, classes: tuple[str, ...] | None = None,
     if kind == "folder":
         return ImageFolder(_path(entry.get("image_dir")), _path(entry.get("mask_dir")),
                            _path(entry.get("imu_dir")) if imu else None, entry.get("mask_suffix", "m"), classes)
-    raise DatasetError(f"data format {kind!r}: choose mastr, lars or folder")
+    raise DatasetError(f"data format {kind!r}: choose mastr, lars, folder or synthetic")
 
 
 def checked(dataset, skip_bad: bool, what: str):
@@ -54,7 +63,7 @@ def checked(dataset, skip_bad: bool, what: str):
     where = f" ({where})" if where else ""
     if not len(dataset):
         raise DatasetError(f"the {what} set{where} has no items")
-    problems = validate(dataset)
+    problems = {} if getattr(dataset, "generated", False) else validate(dataset)
     if not problems:
         return dataset
     listing = "\n".join(f"  {message}" for message in list(problems.values())[:50])

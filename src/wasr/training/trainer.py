@@ -52,14 +52,16 @@ class TrainResult:
 
 def _datasets(config: TrainingConfig, card):
     d = config.data
-    train = checked(open_dataset(d.train.to_dict(), card.imu, card.class_names, card.context), d.skip_bad,
-                    "training")
-    val = None
-    if d.val and (getattr(d.val, "root", None) or getattr(d.val, "image_dir", None)):
-        val = checked(open_dataset(d.val.to_dict(), card.imu, card.class_names, card.context), d.skip_bad,
-                      "validation")
-    augment = Augment.from_config(config.augment.to_dict())
     preprocess = Preprocess(card, d.size)  # data.size null: the card's working size
+
+    def opened(entry, what):
+        dataset = open_dataset(entry.to_dict(), card.imu, card.class_names, card.context, preprocess.size)
+        return checked(dataset, d.skip_bad, what)
+
+    train = opened(d.train, "training")
+    given = d.val and (d.val.format == "synthetic" or getattr(d.val, "root", None) or getattr(d.val, "image_dir", None))
+    val = opened(d.val, "validation") if given else None
+    augment = Augment.from_config(config.augment.to_dict())
     return (TrainingSet(train, preprocess, augment, config.seed),
             TrainingSet(val, preprocess, None, config.seed) if val is not None else None)
 
@@ -87,7 +89,7 @@ def training_plan(config: TrainingConfig) -> Plan:
     with quiet_libraries():
         trainer = _trainer(config, logger=False, enable_checkpointing=False, enable_progress_bar=False)
     entry = config.data.train.to_dict()
-    images = len(open_dataset(entry, card.imu, card.class_names, card.context))
+    images = len(open_dataset(entry, card.imu, card.class_names, card.context, card.working_size(config.data.size)))
     if not images:
         raise DatasetError(f"data.train: the training set at {entry} holds no images")
     return plan(config, images, trainer.world_size)

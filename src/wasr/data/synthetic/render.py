@@ -131,7 +131,9 @@ def paint_shore(world: World, cv: Canvas, first: int, field: np.ndarray) -> None
         texture = (0.65 * _texture(world, "land", band[:, 0] - cv.horizon + 128, cv.azimuth)
                    + 0.35 * _texture(world, "land_fine", band[:, 0] - cv.horizon + 128, cv.azimuth))
         shade = (0.55 + 0.7 * texture)[..., None]
-        cv.image[r0:r1][land] = (world.land_color * shade)[land]
+        hazed = (1 - np.exp(-distance / world.visibility))[None, :, None]  # far shores fade into the haze
+        color = world.land_color * shade * (1 - hazed) + world.haze_color.astype(np.float32) * hazed
+        cv.image[r0:r1][land] = color[land]
         cv.labels[r0:r1][land] = OBSTACLE
     for b in world.buildings:
         u0, _, _ = cv.project(math.tan(math.radians(b.azimuth)), 0.0, 1.0)

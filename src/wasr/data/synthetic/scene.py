@@ -137,6 +137,28 @@ def _sensor_noise(size: tuple[int, int]) -> np.ndarray:
     return _NOISE[size]
 
 
+def _camera(world: World, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """What the camera makes of the scene's light: vignette, exposure (clipped), white balance,
+    saturation, lens blur, sensor noise and JPEG compression, as the world drew them."""
+    import cv2
+
+    w, h = world.size
+    ys = (np.arange(h, dtype=np.float32) - h / 2) / h
+    xs = (np.arange(w, dtype=np.float32) - w / 2) / w
+    vignette = (1 - 0.35 * (xs[None, :] ** 2 + ys[:, None] ** 2))[..., None] * world.exposure
+    image = image * vignette * world.white_balance
+    grey = image.mean(2, keepdims=True)
+    image = grey + world.saturation * (image - grey)
+    oy, ox = rng.integers(0, 64, 2)
+    image = image + world.noise * _sensor_noise(world.size)[oy:oy + h, ox:ox + w]
+    image = cv2.GaussianBlur(image, (0, 0), max(0.3, world.blur * w / 512))
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    if world.jpeg:
+        ok, data = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, world.jpeg])
+        image = cv2.imdecode(data, cv2.IMREAD_COLOR)[..., ::-1]
+    return np.ascontiguousarray(image)
+
+
 def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "", index: int = 0) -> SyntheticFrame:
     """Paint ``world`` at time ``t`` seconds; ``rng`` draws only the frame's IMU and sensor noise."""
     import cv2
@@ -155,13 +177,7 @@ def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "
     image = _rotate(world, canvas, roll, canvas.image, nearest=False)
     semantic = _rotate(world, canvas, roll, canvas.labels, nearest=True)
     instances = _rotate(world, canvas, roll, canvas.instances, nearest=True)
-    ys = (np.arange(h, dtype=np.float32) - h / 2) / h
-    xs = (np.arange(w, dtype=np.float32) - w / 2) / w
-    vignette = (1 - 0.35 * (xs[None, :] ** 2 + ys[:, None] ** 2))[..., None] * world.exposure
-    oy, ox = rng.integers(0, 64, 2)
-    noise = _sensor_noise(world.size)[oy:oy + h, ox:ox + w]
-    image = cv2.GaussianBlur(image * vignette + noise, (3, 3), 0.6)
-    image = np.clip(image, 0, 255).astype(np.uint8)
+    image = _camera(world, image, rng)
 
     places = []  # (metres ahead, range, bearing from the heading) of each thing drawn
     for thing in drawn:

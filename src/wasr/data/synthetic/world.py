@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 FACINGS = ("open sea", "coast", "harbour")
-MAX_ROLL_DEG = 8.0
+MAX_ROLL_DEG = 12.0
 
 
 @dataclass
@@ -85,6 +85,12 @@ class World:
     things: list[Thing] = field(default_factory=list)
     foam: np.ndarray | None = None  # rows of (lateral, distance, radius)
     exposure: float = 1.0
+    white_balance: np.ndarray = field(default_factory=lambda: np.ones(3, np.float32))  # per-channel gains
+    saturation: float = 1.0  # 0 grey .. 1 as painted
+    blur: float = 0.6  # Gaussian sigma of the lens, pixels at 512 px width
+    noise: float = 1.0  # sensor noise, multiples of the base field's 2.5 grey levels
+    jpeg: int = 0  # JPEG quality the camera compresses with (0: none)
+    visibility: float = 20000.0  # metres at which the haze hides two thirds of a colour
     noise_seed: int = 0
 
     @property
@@ -118,6 +124,30 @@ SHIP_COLORS = ([235, 235, 232], [40, 45, 60], [170, 30, 30], [30, 60, 140], [200
 BUOY_COLORS = ([220, 30, 25], [240, 200, 20], [20, 140, 60], [250, 120, 20])
 
 
+LAND_COLORS = ([70, 90, 55], [110, 100, 85], [120, 120, 115], [55, 65, 50], [150, 140, 120], [85, 80, 90])
+#: Skies as seen by small boat cameras: clear, hazy, overcast, and washed out (the camera exposed for the water).
+SKIES = {"clear": ([70, 120, 200], [185, 205, 225]), "hazy": ([150, 175, 205], [215, 220, 225]),
+         "overcast": ([150, 160, 170], [200, 205, 210]), "washed out": ([225, 235, 240], [250, 252, 252])}
+#: Water hues, near the camera (the far water mirrors the sky).
+WATERS = ([25, 60, 85], [35, 75, 70], [50, 70, 65], [45, 55, 60], [60, 70, 50], [30, 50, 75], [70, 90, 95])
+
+
+def _look(rng) -> dict:
+    """Sky, water and camera colours: realistic ranges, randomised where a model must not rely on them."""
+    sky = list(SKIES)[rng.choice(len(SKIES), p=[0.35, 0.25, 0.25, 0.15])]
+    zenith, horizon = (_color(rng, c, 12) for c in SKIES[sky])
+    near = _color(rng, WATERS[rng.integers(len(WATERS))], 12)
+    mirror = rng.uniform(0.35, 0.85)  # how much of the sky the far water reflects
+    far = np.clip(mirror * horizon.astype(np.float32) + (1 - mirror) * near * 1.6 + rng.normal(0, 8, 3), 0, 255)
+    gains = np.exp(rng.normal(0, 0.06, 3))
+    if rng.random() < 0.2:  # a tinted camera (the green cast of cheap sensors)
+        gains *= np.exp(np.array([-1.0, 1.0, -0.5]) * abs(rng.normal(0, 0.1)))
+    return {"zenith": zenith, "horizon": horizon, "haze": _color(rng, horizon * 0.5 + 105, 8),
+            "clouds": rng.uniform(0.1, 0.9) if sky == "clear" else rng.uniform(0.4, 1.0),
+            "water_near": near, "water_far": far.astype(np.uint8), "sun": sky in ("clear", "hazy"),
+            "chop": rng.uniform(4, 16), "white_balance": (gains / gains.mean()).astype(np.float32)}
+
+
 def _ship(rng, distance, lateral):
     kind = rng.choice(["motorboat", "sailboat", "ship", "ferry"], p=[0.4, 0.25, 0.2, 0.15])
     length = {"motorboat": rng.uniform(4, 12), "sailboat": rng.uniform(6, 14),
@@ -126,7 +156,8 @@ def _ship(rng, distance, lateral):
               "ship": rng.uniform(8, 20), "ferry": rng.uniform(8, 14)}[kind]
     colors = np.array([SHIP_COLORS[i] for i in rng.choice(len(SHIP_COLORS), 3)], dtype=np.uint8)
     speed = rng.uniform(0, 4) * rng.choice([-1, 1])
-    return Thing("ship", kind, lateral, distance, (speed, rng.normal(0, 0.5)), length, height, colors,
+    far = max(distance, 2.5 * length)  # a long hull is seen from afar
+    return Thing("ship", kind, lateral * far / distance, far, (speed, rng.normal(0, 0.5)), length, height, colors,
                  wake=abs(speed) > 1.5 and kind != "ship")
 
 
@@ -163,31 +194,30 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     facing = facing or FACINGS[rng.choice(3, p=[0.3, 0.35, 0.35])]
     hfov = math.radians(rng.uniform(50, 66))
     f = (w / 2) / math.tan(hfov / 2)
-    overcast = rng.random() < 0.4
-    zenith = _color(rng, [150, 160, 170] if overcast else [70, 120, 200], 15)
-    horizon_sky = _color(rng, [200, 205, 210] if overcast else [185, 205, 225], 10)
-    haze = _color(rng, [205, 210, 215], 10)
-    water_far = _color(rng, [120, 140, 150] if overcast else [90, 130, 160], 15)
-    water_near = _color(rng, [40, 60, 70] if overcast else [25, 60, 85], 10)
-    n_waves = 4
-    waves = np.stack([rng.uniform(0.3, 1.0, n_waves) * rng.uniform(6, 18),  # shading amplitude (grey levels)
-                      2 * math.pi / rng.uniform(0.8, 6.0, n_waves),  # wavenumber (1/m)
-                      rng.uniform(-0.6, 0.6, n_waves) + math.pi / 2,  # direction, mostly toward the camera
-                      rng.uniform(0.5, 2.0, n_waves),
+    look = _look(rng)
+    n_waves = 8
+    wavelength = np.exp(rng.uniform(math.log(0.5), math.log(12.0), n_waves))  # metres
+    waves = np.stack([look["chop"] * np.sqrt(wavelength / 12.0) * rng.uniform(0.5, 1.0, n_waves),  # grey levels
+                      2 * math.pi / wavelength,  # wavenumber (1/m)
+                      rng.uniform(-0.9, 0.9, n_waves) + math.pi / 2,  # direction, mostly toward the camera
+                      np.sqrt(9.81 * 2 * math.pi / wavelength),  # deep-water dispersion
                       rng.uniform(0, 2 * math.pi, n_waves)], axis=1)
     world = World(
         size=size, facing=facing, f=f, cx=(w - 1) / 2 + rng.normal(0, 0.01 * w),
         cy=(h - 1) / 2 + rng.normal(0, 0.01 * h), camera_height=rng.uniform(0.7, 2.0),
-        roll_motion=(rng.normal(0, 1.5), rng.uniform(0.5, 4), rng.uniform(3, 8), rng.uniform(0, 2 * math.pi)),
+        roll_motion=(rng.normal(0, 3.0), rng.uniform(0.5, 4), rng.uniform(3, 8), rng.uniform(0, 2 * math.pi)),
         pitch_motion=(rng.normal(0, 1.5), rng.uniform(0.2, 1.5), rng.uniform(2, 6), rng.uniform(0, 2 * math.pi)),
         yaw_rate=rng.normal(0, 1.0), speed=rng.uniform(0, 4),
         imu_offsets=(rng.normal(0, 2.0), rng.normal(0, 3.0)), imu_noise=0.15,
-        sky_zenith=zenith, sky_horizon=horizon_sky, haze_color=haze, haze_px=rng.uniform(0.01, 0.05) * h,
-        cloud_cover=rng.uniform(0.2, 0.9) if not overcast else rng.uniform(0.6, 1.0),
-        water_far=water_far, water_near=water_near, waves=waves,
-        glitter_azimuth=rng.uniform(-20, 20) if (not overcast and rng.random() < 0.5) else None,
-        land_color=_color(rng, [[70, 90, 55], [110, 100, 85], [120, 120, 115]][rng.integers(3)], 12),
-        exposure=rng.uniform(0.85, 1.15), noise_seed=int(rng.integers(2**31)),
+        sky_zenith=look["zenith"], sky_horizon=look["horizon"], haze_color=look["haze"],
+        haze_px=rng.uniform(0.005, 0.04) * h, cloud_cover=look["clouds"],
+        water_far=look["water_far"], water_near=look["water_near"], waves=waves,
+        glitter_azimuth=rng.uniform(-20, 20) if (look["sun"] and rng.random() < 0.6) else None,
+        land_color=_color(rng, LAND_COLORS[rng.integers(len(LAND_COLORS))], 14),
+        exposure=float(np.exp(rng.normal(0.1, 0.25))), white_balance=look["white_balance"],
+        saturation=float(rng.uniform(0.45, 1.15)), blur=float(rng.uniform(0.3, 1.4)),
+        noise=float(rng.uniform(0.5, 3.0)), jpeg=int(rng.integers(35, 96)),
+        visibility=float(np.exp(rng.uniform(math.log(3000), math.log(40000)))), noise_seed=int(rng.integers(2**31)),
     )
     # textures: noise fields indexed by azimuth so that they move with the boat's yaw
     tex_w, tex_h = 1440, max(h, 256)
@@ -196,10 +226,11 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
         coarse = rng.random(cells).astype(np.float32)
         world.textures[name] = cv2.resize(coarse, (tex_w, tex_h), interpolation=cv2.INTER_CUBIC)
     n = 721  # azimuth samples, 0.25 degrees apart
-    if facing != "open sea":
+    distant = facing == "open sea" and rng.random() < 0.5  # a far coast, a few pixels over the horizon
+    if facing != "open sea" or distant:
         near = facing == "harbour"
-        distance = _smooth_profile(rng, n, 12, *((40, 160) if near else (300, 2500)))
-        height = _smooth_profile(rng, n, 30, *((4, 25) if near else (8, 120)))
+        distance = _smooth_profile(rng, n, 12, *((40, 160) if near else (5000, 20000) if distant else (300, 2500)))
+        height = _smooth_profile(rng, n, 30, *((4, 25) if near else (20, 300) if distant else (8, 120)))
         present = np.ones(n, bool)
         if rng.random() < 0.6:  # land over part of the view only: open water beside it
             cut = rng.uniform(-25, 25)
@@ -219,9 +250,10 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
         n_things = 3
     shore = np.median(world.shore_distance) if world.shore_distance is not None else 1500
     for _ in range(n_things):
-        distance = math.exp(rng.uniform(math.log(8), math.log(min(shore * 0.9, 600))))
-        lateral = math.tan(math.radians(rng.uniform(-35, 35))) * distance
         big = rng.random() < (0.45 if facing != "open sea" else 0.35)
+        nearest = 40.0 if big else 8.0  # boats keep their distance; a camera sees few hulls fill its view
+        distance = math.exp(rng.uniform(math.log(nearest), math.log(max(min(shore * 0.9, 800), nearest * 1.5))))
+        lateral = math.tan(math.radians(rng.uniform(-35, 35))) * distance
         world.things.append(_ship(rng, distance, lateral) if big else _small(rng, distance, lateral))
     n_foam = int(rng.integers(0, 25))
     world.foam = np.stack([rng.uniform(-60, 60, n_foam), rng.uniform(5, 120, n_foam),
