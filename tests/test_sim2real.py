@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from wasr.cli import app
 from wasr.data.synthetic import IGNORE, generate_scenes
+from wasr.data.synthetic.writers import write_mastr
 from wasr.data.synthetic.dataset import IGNORE_INDEX, SyntheticScenes
 from wasr.errors import InputError
 from wasr.evaluation.agreement import TF_SAMPLES, agreement_sheet, mask_agreement
@@ -107,6 +108,15 @@ def test_the_synthetic_recipe_trains_from_the_generator_alone(tmp_path):
     assert (out / "final.safetensors").is_file()
     metrics = (out / "logs" / "metrics.csv").read_text()
     assert "val/miou" in metrics  # validated on generated frames
+    # the intended use: fine-tune the synthetic model on a small set of real frames (here files in MaSTr1325's layout)
+    real = write_mastr(generate_scenes(5, 4, (96, 64)), tmp_path / "mine")
+    tuned = tmp_path / "tuned"
+    result = CliRunner().invoke(app, ["train", "--config", "synthetic", *settings, f"output={tuned}",
+                                      f"model.weights={out / 'final.safetensors'}",
+                                      f"data.train={{format: mastr, root: {real}, split: train}}", "data.val=null",
+                                      "trainer.max_steps=1"])
+    assert result.exit_code == 0, result.output
+    assert (tuned / "final.safetensors").is_file()
 
 
 @pytest.mark.skipif(not (ROOT / TF_SAMPLES).is_dir(), reason="../shared/samples is not beside the clone")

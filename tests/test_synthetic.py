@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence
+from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence, make_world
 from wasr.geometry import horizon_line, horizon_mask
 
 SMALL = (256, 192)
@@ -106,3 +106,17 @@ def test_sequences_move_smoothly():
     assert step < other / 2
     times = [f.time for f in frames]
     assert times == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+
+
+def test_far_coasts_sit_thin_on_the_horizon_and_harbours_have_rows_of_moored_boats():
+    """What the real frames of small boats show and the first generator lacked (issue 29)."""
+    worlds = [make_world(np.random.default_rng([7, 2, i]), SMALL) for i in range(60)]
+    assert all(w.shore_distance is None for w in worlds if w.facing == "open sea")
+    assert any(w.facing == "coast" and w.shore_distance.min() >= 5000 for w in worlds)
+    marinas = [w for w in worlds if w.facing == "harbour" and sum(t.velocity == (0.0, 0.0) and t.type == "ship"
+                                                                 for t in w.things) >= 3]
+    assert marinas
+    far = next(i for i, w in enumerate(worlds) if w.facing == "coast" and w.shore_distance.min() >= 5000)
+    frame = next(generate_scenes(7, 1, SMALL, start=far))
+    land = (frame.semantic == 0) & (frame.instances == 0)
+    assert land.any() and land.sum(0).max() <= 0.1 * SMALL[1]  # a few rows over the horizon, not a hillside

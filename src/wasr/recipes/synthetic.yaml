@@ -53,7 +53,7 @@ trainer:
   strategy: auto
   sync_batchnorm: true
   accumulate_batches: 1
-  checkpoint_every_steps: 100
+  checkpoint_every_steps: 200
   log_every_steps: 20
   val_every_epochs: 1
   progress: true

@@ -88,6 +88,11 @@ def water_field(world: World, cv: Canvas, t: float, first: int):
         fade = np.clip(px / 4, 0, 1).astype(np.float32)[:, None]
         arg = k * (lateral * math.cos(direction) + ahead * math.sin(direction)) - omega * t + phase
         field += (amplitude * fade) * np.sin(arg.astype(np.float32))
+    chop = world.textures["chop"]  # 0.25 m texels, fading where a texel falls under a pixel
+    rows = np.floor(ahead / 0.25).astype(np.int64) % chop.shape[0]
+    cols = np.floor(lateral / 0.25).astype(np.int64) % chop.shape[1]
+    fade = np.clip(cv.f * cv.hcam * 0.25 / distance**2, 0, 1).astype(np.float32)[:, None]
+    field += fade * chop[rows, cols]
     return distance, field
 
 

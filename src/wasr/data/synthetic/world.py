@@ -148,8 +148,8 @@ def _look(rng) -> dict:
             "chop": rng.uniform(4, 16), "white_balance": (gains / gains.mean()).astype(np.float32)}
 
 
-def _ship(rng, distance, lateral):
-    kind = rng.choice(["motorboat", "sailboat", "ship", "ferry"], p=[0.4, 0.25, 0.2, 0.15])
+def _ship(rng, distance, lateral, kind=None):
+    kind = kind or rng.choice(["motorboat", "sailboat", "ship", "ferry"], p=[0.4, 0.25, 0.2, 0.15])
     length = {"motorboat": rng.uniform(4, 12), "sailboat": rng.uniform(6, 14),
               "ship": rng.uniform(25, 90), "ferry": rng.uniform(30, 70)}[kind]
     height = {"motorboat": rng.uniform(1.5, 3), "sailboat": rng.uniform(8, 16),
@@ -191,7 +191,7 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     import cv2
 
     w, h = size
-    facing = facing or FACINGS[rng.choice(3, p=[0.3, 0.35, 0.35])]
+    facing = facing or FACINGS[rng.choice(3, p=[0.2, 0.45, 0.35])]
     hfov = math.radians(rng.uniform(50, 66))
     f = (w / 2) / math.tan(hfov / 2)
     look = _look(rng)
@@ -225,9 +225,13 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
                         ("land_fine", (tex_h // 3, tex_w // 3))):
         coarse = rng.random(cells).astype(np.float32)
         world.textures[name] = cv2.resize(coarse, (tex_w, tex_h), interpolation=cv2.INTER_CUBIC)
+    # wind chop on the water: a tile of 128 x 128 metres at 0.25 m per texel, crests across the view
+    tiled = np.tile(rng.random((128, 32)).astype(np.float32), (3, 3))  # resized as a tile of its neighbours: periodic
+    chop = cv2.resize(tiled, (1536, 1536), interpolation=cv2.INTER_CUBIC)[512:1024, 512:1024]
+    world.textures["chop"] = (chop - chop.mean()) * look["chop"] * 2.5
     n = 721  # azimuth samples, 0.25 degrees apart
-    distant = facing == "open sea" and rng.random() < 0.5  # a far coast, a few pixels over the horizon
-    if facing != "open sea" or distant:
+    distant = facing == "coast" and rng.random() < 1 / 3  # a far coast, a few pixels over the horizon
+    if facing != "open sea":
         near = facing == "harbour"
         distance = _smooth_profile(rng, n, 12, *((40, 160) if near else (5000, 20000) if distant else (300, 2500)))
         height = _smooth_profile(rng, n, 30, *((4, 25) if near else (20, 300) if distant else (8, 120)))
@@ -248,13 +252,21 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     n_things = 0 if obstacles is False else int(rng.choice([0, 1, 2, 3, 4, 6, 8], p=[.12, .2, .2, .18, .12, .1, .08]))
     if obstacles and n_things == 0:
         n_things = 3
-    shore = np.median(world.shore_distance) if world.shore_distance is not None else 1500
+    shore = float(np.median(world.shore_distance)) if world.shore_distance is not None else 1500.0
     for _ in range(n_things):
         big = rng.random() < (0.45 if facing != "open sea" else 0.35)
         nearest = 40.0 if big else 8.0  # boats keep their distance; a camera sees few hulls fill its view
         distance = math.exp(rng.uniform(math.log(nearest), math.log(max(min(shore * 0.9, 800), nearest * 1.5))))
         lateral = math.tan(math.radians(rng.uniform(-35, 35))) * distance
         world.things.append(_ship(rng, distance, lateral) if big else _small(rng, distance, lateral))
+    if facing == "harbour" and obstacles is not False and rng.random() < 0.6:  # a marina: a row of moored boats
+        centre = rng.uniform(-30, 30)
+        for _ in range(int(rng.integers(3, 12))):
+            distance = shore * rng.uniform(0.8, 0.95)
+            lateral = math.tan(math.radians(centre + rng.normal(0, 6))) * distance
+            boat = _ship(rng, distance, lateral, "sailboat" if rng.random() < 0.7 else "motorboat")
+            boat.velocity, boat.wake = (0.0, 0.0), False
+            world.things.append(boat)
     n_foam = int(rng.integers(0, 25))
     world.foam = np.stack([rng.uniform(-60, 60, n_foam), rng.uniform(5, 120, n_foam),
                            rng.uniform(0.3, 1.5, n_foam)], axis=1)
