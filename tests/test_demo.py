@@ -1,4 +1,5 @@
-"""`wasr demo --quick`: every artefact of the demo exists and is well formed; the report renders in Chromium."""
+"""`wasr demo --quick`: every artefact of the demo exists and is well formed; the report renders in Chromium.
+The real frames of ``../shared/samples`` are used where that folder lies beside the clone, and skipped otherwise."""
 
 import base64
 import json
@@ -14,11 +15,14 @@ import numpy as np
 import pytest
 
 import wasr
-from wasr.demo.pipeline import DemoSettings, cpu_precision, run_demo
+from wasr.training.config import load_config
+from wasr.demo.pipeline import DemoSettings, _agreement, cpu_precision, run_demo
+from wasr.demo.report import render
 from wasr.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT.parent / "shared" / "samples"
+TF_OUTPUTS = SAMPLES / "tf_outputs"
 CHROMIUM = shutil.which("chromium")
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -62,27 +66,50 @@ def test_the_demo_writes_data_runs_scores_and_a_report(demo):
     out, stdout = demo
     record = json.loads((out / "demo.json").read_text())
     quick = DemoSettings.quick()
-    assert [r["model"] for r in record["rows"]] == ["untrained", "WaSR", "WaSR_NOIMU", "WaSR_NOSEP"]
-    assert [(r["imu"], r["separation"]) for r in record["rows"][1:]] == [(True, True), (False, True), (True, False)]
-    assert all(r["steps"] == quick.max_steps for r in record["rows"][1:])
+    assert [r["run"] for r in record["rows"]] == ["untrained", "synthetic", "WaSR", "WaSR_NOIMU", "WaSR_NOSEP"]
+    assert [r["model"] for r in record["rows"][:2]] == ["untrained (ewasr_resnet18, random weights)",
+                                                         "eWaSR, synthetic recipe (no IMU)"]
+    assert [(r["network"], r["imu"], r["separation"]) for r in record["rows"]] == [
+        ("ewasr_resnet18", False, True), ("ewasr_resnet18", False, True), ("wasr_resnet18_imu", True, True),
+        ("wasr_resnet18", False, True), ("wasr_resnet18_imu", True, False)]
+    assert [r["steps"] for r in record["rows"]] == [0] + [quick.max_steps] * 4
     frames = quick.test_sequences * quick.test_frames
     for row in record["rows"]:
-        summary = json.loads((out / "evaluation" / row["model"] / "summary.json").read_text())
+        summary = json.loads((out / "evaluation" / row["run"] / "summary.json").read_text())
         assert summary["frames"] == frames and summary["protocol"] == "mods"
         assert row["f1"] == summary["obstacles"]["overall"]["f1"]
         assert row["edge_px"] == summary["water_edge"]["error_px"]
-        assert len(list((out / "predictions" / row["model"]).rglob("*.png"))) == frames
+        assert len(list((out / "predictions" / row["run"]).rglob("*.png"))) == frames
         # the printed table carries each row's F1
         line = next(x for x in stdout.splitlines() if x.startswith(row["model"] + " "))
         assert f"{row['f1']:.1%}" in line
-    assert len(list((out / "data" / "mastr" / "images").glob("*.jpg"))) == quick.train_frames
-    for variant, imu in (("WaSR", True), ("WaSR_NOIMU", False)):
-        weights = out / "train" / variant / "final.safetensors"
-        model = wasr.build_model("wasr_resnet18_imu" if imu else "wasr_resnet18", weights=weights)
-        assert model.config.imu is imu
-        assert (out / "train" / variant / "recipe.yaml").is_file()
-        assert record["curves"][variant]["train/loss"], "training losses are logged"
+    assert not (out / "data" / "mastr").exists(), "the recipe draws its training frames; none are written"
+    for row in record["rows"][1:]:
+        weights = out / "train" / row["run"] / "final.safetensors"
+        model = wasr.build_model(row["network"], weights=weights)
+        assert model.config.imu is row["imu"]
+        assert record["curves"][row["run"]]["train/loss"], "training losses are logged"
+    recipe = load_config(out / "train" / "synthetic" / "recipe.yaml")  # the merged config, rerunnable
+    assert (recipe.model.name, recipe.data.train.format, recipe.data.train.frames, recipe.data.size) == (
+        "ewasr_resnet18", "synthetic", quick.train_frames, list(quick.train_size))
+    assert (recipe.trainer.max_steps, recipe.trainer.max_minutes) == (quick.max_steps, quick.minutes)
     assert "report:" in stdout and str(out / "report.html") in stdout
+
+
+@pytest.mark.skipif(not TF_OUTPUTS.is_dir(), reason="../shared/samples/tf_outputs is not beside the clone")
+def test_the_demo_scores_its_model_on_the_real_frames_against_the_tf_wasr(demo):
+    from wasr.evaluation.agreement import mask_agreement
+
+    out, stdout = demo
+    agreement = json.loads((out / "demo.json").read_text())["agreement"]
+    detector = wasr.Detector("ewasr_resnet18", weights=out / "train" / "synthetic" / "final.safetensors",
+                             backend="torch", device="cpu", size=DemoSettings.quick().train_size)
+    again = mask_agreement(detector, TF_OUTPUTS)  # the trained model at its training size
+    assert agreement["size"] == [128, 96] and len(agreement["frames"]) == len(again.frames) == 5
+    assert agreement["iou"] == again.iou and agreement["miou"] == pytest.approx(again.miou)
+    assert f"real frames against the TF WaSR's masks: {again.line()}" in stdout
+    sheet = cv2.imread(str(out / agreement["file"]))
+    assert sheet.shape == (3 * 192, 5 * 256, 3)  # a column per frame: frame, TF WaSR mask, ours
 
 
 def test_the_report_is_self_contained_and_shows_every_artefact(demo):
@@ -92,7 +119,9 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
     page = Page()
     page.feed(text)
     samples = record["samples"].get("items", [])
-    assert len(page.images) == len(record["gallery"]) + len(samples) == DemoSettings.quick().gallery + len(samples)
+    sheets = 0 if "skipped" in record["agreement"] else 1
+    assert len(page.images) == len(record["gallery"]) + len(samples) + sheets == (
+        DemoSettings.quick().gallery + len(samples) + sheets)
     for src in page.images:
         assert src.startswith("data:image/png;base64,")
         picture = cv2.imdecode(np.frombuffer(base64.b64decode(src.split(",", 1)[1]), np.uint8), cv2.IMREAD_COLOR)
@@ -100,11 +129,11 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
     assert page.svgs == 4  # loss, validation IoU, F1 and edge error per sequence
     precision = record["settings"]["precision"]
     assert precision == cpu_precision()  # as the training recipes were written, and the report says
-    assert ("in bfloat16 mixed precision" if precision == "bf16-mixed" else "per variant on the CPU, in float32") in text
+    assert ("in bfloat16 mixed precision" if precision == "bf16-mixed" else "per model on the CPU, in float32") in text
     assert not re.search(r"""(src|href)=["']?(http|//)""", text), "nothing is fetched from the network"
     for row in record["rows"]:
         assert row["model"] in page.cells and f"{row['f1']:.1%}" in page.cells
-    for name in record["sequences"]["WaSR"]:
+    for name in record["sequences"]["synthetic"]:
         assert name in page.cells
     gallery = record["gallery"][0]
     assert (out / gallery["file"]).is_file()
@@ -112,6 +141,27 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
         assert len(samples) == 6 and "Real frames" in text
     else:
         assert "Skipped" in text
+    assert "<h2>Real frames against the TF WaSR</h2>" in text
+    if TF_OUTPUTS.is_dir():
+        a = record["agreement"]
+        i = page.cells.index("mIoU")  # the last row of the section's table
+        assert page.cells[i - 6:i + 2] == [
+            "obstacle", f"{a['iou']['obstacle']:.3f}", "water", f"{a['iou']['water']:.3f}",
+            "sky", f"{a['iou']['sky']:.3f}", "mIoU", f"{a['miou']:.3f}"]
+        assert "agreement with it, not accuracy" in text and "mIoU &ge; 0.80" in text
+    else:
+        assert "tf_outputs not found: no agreement with the TF WaSR measured" in text
+
+
+def test_without_the_tf_wasr_frames_the_report_says_the_measure_was_skipped(demo, tmp_path):
+    out, _ = demo
+    record = json.loads((out / "demo.json").read_text())
+    record["agreement"] = {"skipped": f"{tmp_path}/tf_outputs not found: no agreement with the TF WaSR measured"}
+    text = render(record, out)
+    assert f"Skipped: {tmp_path}/tf_outputs not found: no agreement with the TF WaSR measured." in text
+    assert "mIoU" not in text and "not accuracy" not in text
+    assert _agreement(None, None, tmp_path, tmp_path) == record["agreement"]  # what the demo records then
+    assert not (tmp_path / "agreement.png").exists()
 
 
 @pytest.mark.slow

@@ -15,23 +15,27 @@ from .progress import on_terminal, progress_bar
 @app.command()
 def demo(
     out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="folder for the data, the runs and report.html"),
-    minutes: float = typer.Option(8.0, min=0.05, help="training budget per variant, in minutes"),
+    minutes: float = typer.Option(8.0, min=0.05, help="training budget per model, in minutes"),
     steps: int = typer.Option(-1, help="also stop each training after this many steps (-1: time only)"),
-    ablation: bool = typer.Option(False, help="also train WaSR_NOIMU and WaSR_NOSEP on the same budget (Table II)"),
+    ablation: bool = typer.Option(False, help="also train WaSR, WaSR_NOIMU and WaSR_NOSEP on the same frames and budget (Table II)"),
     samples: Path = typer.Option(Path("../shared/samples"), help="real frames to run the trained model on "
-                                 "(mastr_examples/); skipped when absent"),
+                                 "(mastr_examples/) and to score against the TF WaSR (tf_outputs/); skipped when "
+                                 "absent"),
     quick: bool = typer.Option(False, help="a handful of frames and three training steps (about a minute)"),
     overwrite: bool = typer.Option(False, help="replace an earlier demo in --out"),
     workers: int = WORKERS,
 ) -> None:
-    """The whole system on synthetic data: generate, train, predict, evaluate (MODS), report."""
+    """The whole system on synthetic data: the synthetic recipe trained, predict, evaluate (MODS), report."""
     from ..demo.pipeline import DemoSettings, run_demo
     from ..demo.report import summary_table
 
     options = {"minutes": minutes, "ablation": ablation, "samples": samples}
     settings = DemoSettings.quick(**options) if quick else DemoSettings(**options, max_steps=steps)
     result = run_demo(out, settings, overwrite=overwrite, workers=workers, say=typer.echo)
-    typer.echo(f"\nMODS protocol on the synthetic test set:\n{summary_table(result.rows)}\n\nreport: {result.report}")
+    typer.echo(f"\nMODS protocol on the synthetic test set:\n{summary_table(result.rows)}\n")
+    if result.agreement:
+        typer.echo(f"real frames against the TF WaSR's masks: {result.agreement}\n")
+    typer.echo(f"report: {result.report}")
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})

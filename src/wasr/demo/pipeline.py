@@ -1,13 +1,15 @@
-"""``wasr demo``: synthetic data, a short training run, predictions, MODS scores and a report.
+"""``wasr demo``: the ``synthetic`` recipe trained briefly, predictions, MODS scores, real frames and a report.
 
-Every stage writes into one folder (default ``runs/demo``)::
+The main model is the ``synthetic`` recipe's (eWaSR, no IMU, frames drawn by the generator as they are read);
+``--ablation`` adds the paper's Table II variants on the same frames and budget.  Every stage writes into one
+folder (default ``runs/demo``)::
 
-    data/mastr/        synthetic training set (MaSTr1325 layout)
     data/mods/         synthetic test set of sequences (MODS layout)
-    train/<variant>/   recipe.yaml, checkpoints, logs, final.safetensors
-    predictions/<v>/   MODS-palette masks, as ``wasr evaluate`` reads them
-    evaluation/<v>/    summary.json, frames.csv, sequences.csv
+    train/<run>/       recipe.yaml (the merged config), checkpoints, logs, final.safetensors
+    predictions/<run>/ MODS-palette masks, as ``wasr evaluate`` reads them
+    evaluation/<run>/  summary.json, frames.csv, sequences.csv
     gallery/, samples/ overlays shown in the report
+    agreement.png      the real frames of ``SAMPLES/tf_outputs``, the TF WaSR's masks and ours (when present)
     demo.json          everything the report shows
     report.html        the report (self-contained)
 """
@@ -31,12 +33,27 @@ from ..errors import InputError
 from ..files import write_bytes_atomic
 from ..outputs import OutputFolder
 
-MODEL = "wasr_resnet18_imu"
-VARIANTS = {  # the paper's Table II: the full model and its two ablations
-    "WaSR": {"imu": True, "separation_weight": 0.01},
-    "WaSR_NOIMU": {"imu": False, "separation_weight": 0.01},
-    "WaSR_NOSEP": {"imu": True, "separation_weight": 0.0},
-}
+RECIPE = "synthetic"
+
+
+@dataclass(frozen=True)
+class Run:
+    """A model the demo trains: its folder under train/, predictions/ and evaluation/, its row in the report,
+    and its settings over the ``synthetic`` recipe."""
+
+    key: str
+    label: str
+    overrides: tuple[str, ...] = ()
+
+
+MAIN = Run("synthetic", "eWaSR, synthetic recipe (no IMU)")
+ABLATION_MODEL = "wasr_resnet18_imu"
+VARIANTS = (  # the paper's Table II on the recipe's frames: the full model and its two ablations
+    Run("WaSR", "WaSR (IMU, separation loss)", (f"model.name={ABLATION_MODEL}", "model.imu=true")),
+    Run("WaSR_NOIMU", "WaSR_NOIMU", (f"model.name={ABLATION_MODEL}", "model.imu=false")),
+    Run("WaSR_NOSEP", "WaSR_NOSEP", (f"model.name={ABLATION_MODEL}", "model.imu=true",
+                                     "loss.separation_weight=0.0")),
+)
 
 
 @dataclass
@@ -47,13 +64,13 @@ class DemoSettings:
     ablation: bool = False
     samples: Path | None = Path("../shared/samples")
     seed: int = 0
-    train_frames: int = 1200
-    train_size: tuple[int, int] = (256, 192)
+    train_frames: int | None = None  # frames the recipe draws per epoch and their size; None: the recipe's
+    train_size: tuple[int, int] | None = None
+    val_frames: int | None = None  # None: the recipe's generated validation set
     test_sequences: int = 6
     test_frames: int = 10
     test_size: tuple[int, int] = (512, 384)
-    batch_size: int = 4
-    lr: float = 3e-4
+    batch_size: int | None = None  # None: the recipe's
     max_steps: int = -1  # a step bound instead of (or with) the time budget
     log_every: int = 5  # steps between logged training losses
     gallery: int = 6
@@ -64,9 +81,24 @@ class DemoSettings:
 
     @classmethod
     def quick(cls, **changes) -> DemoSettings:
-        """A handful of frames and three training steps: the whole demo in about a minute."""
-        return replace(cls(train_frames=10, train_size=(128, 96), test_sequences=2, test_frames=3,
+        """A handful of tiny frames and three training steps: the whole demo in about a minute."""
+        return replace(cls(train_frames=10, train_size=(128, 96), val_frames=2, test_sequences=2, test_frames=3,
                            test_size=(256, 192), batch_size=2, max_steps=3, log_every=1, gallery=2), **changes)
+
+    def overrides(self, run: Run, folder: Path) -> list[str]:
+        """The settings over the ``synthetic`` recipe that train ``run`` into ``folder``."""
+        given = [f"output={folder.resolve()}", f"seed={self.seed}", f"trainer.max_minutes={self.minutes}",
+                 f"trainer.max_steps={self.max_steps}", f"trainer.log_every_steps={self.log_every}",
+                 f"trainer.precision={cpu_precision()}", f"data.train.seed={self.seed}"]
+        if self.train_frames is not None:  # one pass over them per epoch
+            given += [f"data.train.frames={self.train_frames}", "data.samples_per_epoch=null"]
+        if self.train_size is not None:
+            given.append(f"data.size=[{self.train_size[0]}, {self.train_size[1]}]")
+        if self.val_frames is not None:
+            given.append(f"data.val.frames={self.val_frames}")
+        if self.batch_size is not None:
+            given.append(f"data.batch_size={self.batch_size}")
+        return given + list(run.overrides)
 
 
 @dataclass
@@ -74,6 +106,7 @@ class DemoResult:
     out: Path
     report: Path
     rows: list[dict] = field(default_factory=list)  # one per scored model, as in the report's table
+    agreement: str | None = None  # the main model on the real frames against the TF WaSR (Agreement.line())
 
 
 def cpu_precision() -> str:
@@ -84,28 +117,11 @@ def cpu_precision() -> str:
     return "bf16-mixed" if native_bf16() else "32-true"
 
 
-def write_recipe(path: Path, settings: DemoSettings, data: Path, variant: str) -> Path:
-    """The training recipe of one variant, as a ``wasr train --config`` YAML file."""
-    import yaml
+def training_config(settings: DemoSettings, run: Run, folder: Path):
+    """The ``synthetic`` recipe with the demo's settings for ``run`` (:meth:`DemoSettings.overrides`)."""
+    from ..training.config import load_config
 
-    v = VARIANTS[variant]
-    recipe = {
-        "seed": settings.seed,
-        "output": str(path.parent.resolve()),
-        "model": {"name": MODEL, "imu": v["imu"], "backbone_weights": None},
-        "data": {"train": {"format": "mastr", "root": str(data.resolve()), "split": "train"},
-                 "val": {"format": "mastr", "root": str(data.resolve()), "split": "val"},
-                 "size": list(settings.train_size), "batch_size": settings.batch_size, "val_batch_size": 8,
-                 "workers": 0},
-        "augment": {"recipe": "pytorch"},
-        "loss": {"separation_weight": v["separation_weight"]},
-        "optim": {"lr": settings.lr, "decoder_lr_mult": 1.0, "bias_lr_mult": 1.0, "schedule": "epoch"},
-        "trainer": {"epochs": 10_000, "max_steps": settings.max_steps, "max_minutes": settings.minutes,
-                    "precision": cpu_precision(), "accelerator": "cpu", "devices": 1, "checkpoint_every_steps": 50,
-                    "log_every_steps": settings.log_every, "val_every_epochs": 1},
-    }
-    write_bytes_atomic(path, yaml.safe_dump(recipe, sort_keys=False).encode())
-    return path
+    return load_config(RECIPE, settings.overrides(run, folder))
 
 
 def read_curves(metrics_csv: Path) -> dict[str, list[tuple[float, float]]]:
@@ -138,14 +154,15 @@ def _predict_and_score(detector, mods: Path, out: Path, name: str, workers: int)
     return evaluation
 
 
-def _row(name: str, evaluation, backend: str, extra: dict) -> dict:
-    """One line of the report's table, from a MODS evaluation."""
-    s = evaluation.summary.scores
+def _row(key: str, label: str, scored: _Scored, config) -> dict:
+    """One line of the report's table, from a MODS evaluation: ``key`` its folders, ``label`` its name."""
+    s = scored.scored.summary.scores
     edge = s.water_edge
-    return {"model": name, **extra, "edge_px": edge.error_px, "robustness": edge.robustness,
+    return {"model": label, "run": key, "network": scored.detector.config.name, "imu": scored.detector.config.imu,
+            "separation": config.loss.separation_weight > 0, "steps": scored.steps, "edge_px": edge.error_px, "robustness": edge.robustness,
             "overshoot": edge.overshoot, "undershoot": edge.undershoot, "tp": s.obstacles.tp,
             "fp": s.obstacles.fp, "fn": s.obstacles.fn, "f1": s.obstacles.f1, "f1_danger": s.danger_zone.f1,
-            "backend": backend}
+            "backend": scored.backend}
 
 
 def _per_sequence(evaluation) -> dict[str, dict]:
@@ -179,7 +196,7 @@ def _gallery(mods: Path, predictions: Path, frames: list, count: int, folder: Pa
 
 
 def _samples(detector, samples: Path | None, folder: Path) -> dict:
-    """The trained model on the real frames of ``samples/mastr_examples`` (images with IMU masks)."""
+    """The trained model on the real frames of ``samples/mastr_examples`` (their IMU masks where it takes them)."""
     from ..imageio import read_image, read_mask, write_image
     from ..viz import detection_overlay
 
@@ -213,35 +230,56 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
     out = Path(out)
     with OutputFolder(out, "demo", overwrite=overwrite) as outputs, _quiet_lightning():
         clock = _Stages(outputs)
-        mastr, mods = _make_data(out, settings, say)
+        mods = _make_data(out, settings, say)
         clock.done("data")
-        say("[2/6] scoring an untrained model on the test set (the floor the trained one must clear)")
+        runs = [MAIN, *VARIANTS] if settings.ablation else [MAIN]
+        configs = {run.key: training_config(settings, run, out / "train" / run.key) for run in runs}
+        main_config = configs[MAIN.key]
+        say("[2/6] scoring the untrained model on the test set (the floor the trained one must clear)")
         torch.manual_seed(settings.seed)
-        untrained = _score(_detector(MODEL, None, settings), mods, out, "untrained", workers)
-        rows = [_row("untrained", untrained.scored, untrained.backend, {"imu": True, "separation": True,
-                                                                         "steps": 0})]
+        untrained = _score(_detector(main_config, None), mods, out, "untrained", workers)
+        rows = [_row("untrained", f"untrained ({untrained.detector.config.name}, random weights)", untrained,
+                     main_config)]
         clock.done("untrained")
-        variants = list(VARIANTS) if settings.ablation else ["WaSR"]
         trained = {}
-        for k, variant in enumerate(variants, start=1):
-            trained[variant] = _train_and_score(out, mastr, mods, settings, variant, f"{k}/{len(variants)}",
-                                                workers, say)
-            rows.append(_row(variant, trained[variant].scored, trained[variant].backend,
-                             {"imu": VARIANTS[variant]["imu"],
-                              "separation": VARIANTS[variant]["separation_weight"] > 0,
-                              "steps": trained[variant].steps}))
+        for k, run in enumerate(runs, start=1):
+            trained[run.key] = _train_and_score(out, mods, configs[run.key], run, f"{k}/{len(runs)}", workers, say)
+            rows.append(_row(run.key, run.label, trained[run.key], configs[run.key]))
         clock.done("training and scoring")
         say("[5/6] drawing the gallery and running the model on real frames")
-        main = trained["WaSR"]
-        gallery = _gallery(mods, out / "predictions" / "WaSR", main.scored.frames, settings.gallery, out / "gallery")
+        main = trained[MAIN.key]
+        gallery = _gallery(mods, out / "predictions" / MAIN.key, main.scored.frames, settings.gallery,
+                           out / "gallery")
         samples = _samples(main.detector, settings.samples, out / "samples")
-        if "skipped" in samples:
-            say(f"      {samples['skipped']}")
+        agreement = _agreement(main_config, main.detector.weights, settings.samples, out)
+        for skipped in (samples, agreement):
+            if "skipped" in skipped:
+                say(f"      {skipped['skipped']}")
         clock.done("gallery")
-        record = _record(settings, rows, untrained, trained, gallery, samples, clock.timings)
+        record = _record(settings, main_config, rows, untrained, trained, gallery, samples, agreement,
+                         clock.timings)
         write_bytes_atomic(out / "demo.json", json.dumps(record, indent=1).encode())
         say("[6/6] writing the report")
-        return DemoResult(out, write_demo_report(record, out), rows)
+        return DemoResult(out, write_demo_report(record, out), rows, agreement.get("line"))
+
+
+def _agreement(config, weights: Path, samples: Path | None, out: Path) -> dict:
+    """The trained model, at its training size, on the real frames of ``samples/tf_outputs`` against the
+    TF WaSR's masks of them (:func:`~wasr.evaluation.agreement.mask_agreement`); the sheet ``agreement.png``."""
+    from ..evaluation.agreement import agreement_sheet, mask_agreement
+    from ..imageio import write_image
+    from ..inference.detector import Detector
+    from ..training.module import model_name
+
+    folder = samples / "tf_outputs" if samples else None
+    if folder is None or not folder.is_dir():
+        return {"skipped": f"{samples}/tf_outputs not found: no agreement with the TF WaSR measured"}
+    detector = Detector(model_name(config), weights=weights, backend="torch", device="cpu",
+                        size=tuple(config.data.size))
+    agreement = mask_agreement(detector, folder)
+    sheet = write_image(out / "agreement.png", agreement_sheet(agreement))
+    return {"source": str(folder), "file": sheet.name, "size": list(detector.size), "iou": agreement.iou,
+            "miou": agreement.miou, "frames": {f.name: f.iou for f in agreement.frames}, "line": agreement.line()}
 
 
 @contextmanager
@@ -286,60 +324,66 @@ class _Scored:
         return self.detector.backend
 
 
-def _make_data(out: Path, settings: DemoSettings, say) -> tuple[Path, Path]:
-    """The synthetic training set (MaSTr1325 layout) and test set (MODS layout)."""
-    from ..data.synthetic import generate_scenes, generate_sequence
-    from ..data.synthetic.writers import write_mastr, write_mods
+def _make_data(out: Path, settings: DemoSettings, say) -> Path:
+    """The synthetic test set (MODS layout); the training frames are drawn by the recipe as they are read."""
+    from ..data.synthetic import generate_sequence
+    from ..data.synthetic.writers import write_mods
 
-    mastr, mods = out / "data" / "mastr", out / "data" / "mods"
-    say(f"[1/6] generating {settings.train_frames} training frames ({settings.train_size[0]}x{settings.train_size[1]}, "
-        f"MaSTr1325 layout) and {settings.test_sequences} test sequences of {settings.test_frames} frames (MODS layout)")
-    write_mastr(generate_scenes(settings.seed, settings.train_frames, settings.train_size), mastr)
+    mods = out / "data" / "mods"
+    say(f"[1/6] generating {settings.test_sequences} test sequences of {settings.test_frames} frames "
+        f"({settings.test_size[0]}x{settings.test_size[1]}, MODS layout)")
     write_mods((generate_sequence(settings.seed + 1000 + k, settings.test_frames, settings.test_size)
                 for k in range(settings.test_sequences)), mods)
-    return mastr, mods
+    return mods
 
 
-def _detector(name: str, weights, settings: DemoSettings):
+def _detector(config, weights):
+    """The model ``config`` trains, with ``weights`` (None: random), at its training size."""
     from ..inference.detector import Detector
+    from ..training.module import model_name
 
-    return Detector(name, weights=weights, backend="auto", size=settings.train_size)
+    return Detector(model_name(config), weights=weights, backend="auto", size=tuple(config.data.size))
 
 
 def _score(detector, mods: Path, out: Path, name: str, workers: int, **training) -> _Scored:
     return _Scored(detector, _predict_and_score(detector, mods, out, name, workers), **training)
 
 
-def _train_and_score(out: Path, mastr: Path, mods: Path, settings: DemoSettings, variant: str, count: str,
-                     workers: int, say) -> _Scored:
-    """Train one variant on the time budget, then predict and score the test set with it."""
-    from ..training.config import load_config
+def _train_and_score(out: Path, mods: Path, config, run: Run, count: str, workers: int, say) -> _Scored:
+    """Train one run on the time budget, then predict and score the test set with it."""
+    import yaml
+
+    from ..training.module import model_name
     from ..training.trainer import train
 
-    budget = f"{settings.minutes:g} min" + (f" or {settings.max_steps} steps" if settings.max_steps > 0 else "")
-    say(f"[3/6] training {variant} ({MODEL}, {budget}, {count})")
-    folder = out / "train" / variant
-    recipe = write_recipe(folder / "recipe.yaml", settings, mastr, variant)
+    t = config.trainer
+    budget = f"{t.max_minutes:g} min" + (f" or {t.max_steps} steps" if t.max_steps > 0 else "")
+    size = "x".join(map(str, config.data.size))
+    say(f"[3/6] training {run.label} ({model_name(config)}, {RECIPE} recipe at {size}, {budget}, {count})")
+    folder = out / "train" / run.key
+    write_bytes_atomic(folder / "recipe.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False).encode())
     started = time.perf_counter()
-    result = train(load_config(recipe))
+    result = train(config)
     seconds = time.perf_counter() - started
-    from ..models import get_config
-
-    name = MODEL if VARIANTS[variant]["imu"] else get_config(MODEL).pair
-    detector = _detector(name, result.final_weights, settings)
-    say(f"[4/6] predicting and scoring {variant} on the test set ({detector.backend})")
-    return _score(detector, mods, out, variant, workers, curves=read_curves(folder / "logs" / "metrics.csv"),
+    detector = _detector(config, result.final_weights)
+    say(f"[4/6] predicting and scoring {run.label} on the test set ({detector.backend})")
+    return _score(detector, mods, out, run.key, workers, curves=read_curves(folder / "logs" / "metrics.csv"),
                   seconds=seconds, steps=result.steps)
 
 
-def _record(settings: DemoSettings, rows: list, untrained: _Scored, trained: dict, gallery, samples,
-            timings: dict) -> dict:
-    """Everything the report shows (demo.json)."""
+def _record(settings: DemoSettings, config, rows: list, untrained: _Scored, trained: dict, gallery, samples,
+            agreement: dict, timings: dict) -> dict:
+    """Everything the report shows (demo.json); ``config``: the main run's training config."""
     import torch
 
+    from ..training.module import model_name
+
+    d = config.data
     return {
-        "settings": {**asdict(settings), "samples": str(settings.samples), "model": MODEL,
-                     "precision": cpu_precision()},
+        "settings": {**asdict(settings), "samples": str(settings.samples), "recipe": RECIPE,
+                     "model": model_name(config), "precision": config.trainer.precision,
+                     "train_frames": d.train.frames, "train_size": list(d.size), "val_frames": d.val.frames,
+                     "samples_per_epoch": d.samples_per_epoch, "batch_size": d.batch_size},
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cores": os.cpu_count(), "torch": torch.__version__},
         "rows": rows,
@@ -349,5 +393,6 @@ def _record(settings: DemoSettings, rows: list, untrained: _Scored, trained: dic
                       **{v: _per_sequence(t.scored) for v, t in trained.items()}},
         "gallery": gallery,
         "samples": samples,
+        "agreement": agreement,
         "timings": timings,
     }

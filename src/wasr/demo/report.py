@@ -9,6 +9,7 @@ from pathlib import Path
 from ..files import write_bytes_atomic
 from ..palettes import PROTOCOL_CLASSES
 from .charts import bar_chart, line_chart
+from .pipeline import MAIN
 
 STYLE = """
 body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -19,7 +20,7 @@ figure{margin:0}figure img{width:100%}figcaption{font-size:12px;color:#555}
 .charts{display:flex;flex-wrap:wrap;gap:12px}.note{color:#555;font-size:13px}
 .tp{color:#28c828}.fp{color:#ff9600}.fn{color:#e61414}.edge{color:#ff40c8}
 """
-COLUMNS = (("model", "model", "{}"), ("imu", "IMU", "{}"), ("separation", "sep. loss", "{}"),
+COLUMNS = (("model", "model", "{}"), ("network", "network", "{}"), ("imu", "IMU", "{}"), ("separation", "sep. loss", "{}"),
            ("steps", "steps", "{}"), ("edge_px", "edge error px", "{:.1f}"), ("robustness", "robustness", "{:.1%}"),
            ("tp", "TP", "{}"), ("fp", "FP", "{}"), ("fn", "FN", "{}"), ("f1", "F1", "{:.1%}"),
            ("f1_danger", "F1 danger zone", "{:.1%}"))
@@ -56,6 +57,23 @@ def _figures(items: list[dict], out: Path, caption) -> str:
         f"<figcaption>{caption(item)}</figcaption></figure>" for item in items) + "</div>"
 
 
+def _agreement(agreement: dict, out: Path, minutes: float, steps: int) -> str:
+    """The section on the real frames of ``tf_outputs``: the sheet, IoU per class and mIoU, what they mean."""
+    if "skipped" in agreement:
+        return f'<p class="note">Skipped: {escape(agreement["skipped"])}.</p>'
+    scores = _table(["class", "IoU"], [[c, _cell("{:.3f}", v)] for c, v in agreement["iou"].items()]
+                    + [["mIoU", f"{agreement['miou']:.3f}"]])
+    w, h = agreement["size"]
+    return (f'<p class="note">The trained model at its training size ({w}x{h}) on the real frames of '
+            f'{escape(agreement["source"])}: a column per frame, the frame, the TF WaSR\'s mask, ours.</p>'
+            f'<figure><img alt="{escape(agreement["file"])}" src="{_png(out / agreement["file"])}"></figure>'
+            f"{scores}"
+            f'<p class="note">The masks are another model\'s (the original TensorFlow WaSR) on '
+            f"{len(agreement['frames'])} frames, so this is agreement with it, not accuracy; the goal of issue 29 is "
+            f"mIoU &ge; 0.80 after the recipe's 30 minutes of training (benchmarks/sim2real.py), and this demo "
+            f"trains its own shorter budget ({minutes:g} minutes, {steps} steps).</p>")
+
+
 def render(record: dict, out: Path) -> str:
     """The report's HTML for a demo record (``demo.json``) whose images lie under ``out``."""
     s, rows = record["settings"], record["rows"]
@@ -88,13 +106,17 @@ def render(record: dict, out: Path) -> str:
         real = (f'<p class="note">From {escape(samples["source"])}; no ground truth, so boxes are the '
                 "detections (yellow).</p>" + _figures(samples["items"], out, lambda i: escape(
                     f"{i['frame']}: {i['obstacles']} obstacles")))
+    main = next(r for r in rows if r["run"] == MAIN.key)
+    agreement = _agreement(record["agreement"], out, s["minutes"], main["steps"])
     timings = _table(["stage", "seconds"], [[k, f"{v:.0f}"] for k, v in record["timings"].items()])
     m = record["machine"]
-    what = (f"{s['train_frames']} synthetic training frames at {s['train_size'][0]}x{s['train_size'][1]}, "
+    per_epoch = s["samples_per_epoch"] or s["train_frames"]
+    what = (f"The {s['recipe']} recipe: {s['model']} from random weights on synthetic frames drawn as they are "
+            f"read ({per_epoch} per epoch at {s['train_size'][0]}x{s['train_size'][1]}), {s['minutes']:g} minutes "
+            f"of training per model on the CPU, in "
+            f"{'bfloat16 mixed precision' if s['precision'] == 'bf16-mixed' else 'float32'}; "
             f"{s['test_sequences']} test sequences x {s['test_frames']} frames at "
-            f"{s['test_size'][0]}x{s['test_size'][1]}; {s['model']} from random weights, "
-            f"{s['minutes']:g} minutes of training per variant on the CPU, in "
-            f"{'bfloat16 mixed precision' if s['precision'] == 'bf16-mixed' else 'float32'}.")
+            f"{s['test_size'][0]}x{s['test_size'][1]}.")
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>wasr demo report</title><style>{STYLE}</style></head>
 <body>
@@ -107,7 +129,7 @@ def render(record: dict, out: Path) -> str:
 <p class="note">Edge error: mean distance of the predicted water edge from the annotated one; robustness: share of
 edge points within 20 px; TP/FP/FN and F1 over all obstacles and inside the danger zone (15 m), as the MODS toolkit
 counts them; n/a where there is nothing to score (no obstacle annotated or detected, no annotated water edge).
-The untrained row is the same model before training: the floor.</p>
+The untrained row is the recipe's model before training: the floor.</p>
 <h2>Training</h2>
 <div class="charts">{loss}{iou}</div>
 <h2>Per sequence</h2>
@@ -120,6 +142,8 @@ The untrained row is the same model before training: the floor.</p>
 {gallery}
 <h2>Real frames</h2>
 {real}
+<h2>Real frames against the TF WaSR</h2>
+{agreement}
 <h2>Stages</h2>
 {timings}
 </body></html>
