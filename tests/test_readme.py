@@ -64,7 +64,7 @@ def test_the_walk_through_runs(tmp_path):
     script = re.search(r"<!-- walk-through -->\n```bash\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
     import wasr as package
 
-    package.save_weights(package.build_model("wasr_resnet18_imu"), tmp_path / "runs/demo/train/WaSR/final.safetensors")
+    package.save_weights(package.build_model("ewasr_resnet18"), tmp_path / "runs/demo/train/synthetic/final.safetensors")
     wasr = f"{shlex.quote(sys.executable)} -m wasr"
     result = subprocess.run(["bash", "-euo", "pipefail", "-c", re.sub(r"^wasr ", wasr + " ", script, flags=re.M)],
                             cwd=tmp_path, capture_output=True, text=True, timeout=600)

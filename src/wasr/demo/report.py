@@ -57,7 +57,7 @@ def _figures(items: list[dict], out: Path, caption) -> str:
         f"<figcaption>{caption(item)}</figcaption></figure>" for item in items) + "</div>"
 
 
-def _agreement(agreement: dict, out: Path, minutes: float, steps: int) -> str:
+def _agreement(agreement: dict, out: Path, minutes: float, steps: int, seconds: float) -> str:
     """The section on the real frames of ``tf_outputs``: the sheet, IoU per class and mIoU, what they mean."""
     if "skipped" in agreement:
         return f'<p class="note">Skipped: {escape(agreement["skipped"])}.</p>'
@@ -65,13 +65,14 @@ def _agreement(agreement: dict, out: Path, minutes: float, steps: int) -> str:
                     + [["mIoU", f"{agreement['miou']:.3f}"]])
     w, h = agreement["size"]
     return (f'<p class="note">The trained model at its training size ({w}x{h}) on the real frames of '
-            f'{escape(agreement["source"])}: a column per frame, the frame, the TF WaSR\'s mask, ours.</p>'
+            f'{escape(agreement["source"])}: a column per frame: the frame (top), the TF WaSR\'s mask of it, ours (bottom).</p>'
             f'<figure><img alt="{escape(agreement["file"])}" src="{_png(out / agreement["file"])}"></figure>'
             f"{scores}"
             f'<p class="note">The masks are another model\'s (the original TensorFlow WaSR) on '
             f"{len(agreement['frames'])} frames, so this is agreement with it, not accuracy; the goal of issue 29 is "
             f"mIoU &ge; 0.80 after the recipe's 30 minutes of training (benchmarks/sim2real.py), and this demo "
-            f"trains its own shorter budget ({minutes:g} minutes, {steps} steps).</p>")
+            f"trains its own shorter budget ({minutes:g} minutes; this run: {steps} steps in {seconds / 60:.1f} "
+            "minutes).</p>")
 
 
 def render(record: dict, out: Path) -> str:
@@ -107,7 +108,8 @@ def render(record: dict, out: Path) -> str:
                 "detections (yellow).</p>" + _figures(samples["items"], out, lambda i: escape(
                     f"{i['frame']}: {i['obstacles']} obstacles")))
     main = next(r for r in rows if r["run"] == MAIN.key)
-    agreement = _agreement(record["agreement"], out, s["minutes"], main["steps"])
+    agreement = _agreement(record["agreement"], out, s["minutes"], main["steps"],
+                           record["train_seconds"][MAIN.key])
     timings = _table(["stage", "seconds"], [[k, f"{v:.0f}"] for k, v in record["timings"].items()])
     m = record["machine"]
     per_epoch = s["samples_per_epoch"] or s["train_frames"]
