@@ -105,21 +105,23 @@ def test_the_demo_report_draws_no_bar_for_an_undefined_score(tmp_path):
     from wasr.demo.charts import bar_chart
     from wasr.demo.report import render, summary_table
 
-    chart = bar_chart({"synth01": {"WaSR": None, "untrained": 0.25}}, "obstacle F1 per sequence", "F1")
+    chart = bar_chart({"synth01": {"synthetic": None, "untrained": 0.25}}, "obstacle F1 per sequence", "F1")
     assert chart.count("<rect") == 1 and ">n/a</text>" in chart
-    assert bar_chart({"synth01": {"WaSR": None}}, "F1", "F1").count("<rect") == 0
+    assert bar_chart({"synth01": {"synthetic": None}}, "F1", "F1").count("<rect") == 0
 
     figures = {"f1": None, "edge_px": None}  # a sequence's figures in demo.json
-    row = {"model": "WaSR", "imu": "yes", "separation": "yes", "steps": 3, "edge_px": None, "robustness": None,
+    row = {"model": "eWaSR, synthetic recipe (no IMU)", "run": "synthetic", "network": "ewasr_resnet18",
+           "imu": False, "separation": True, "steps": 3, "edge_px": None, "robustness": None,
            "tp": 0, "fp": 0, "fn": 0, "f1": None, "f1_danger": None}
-    record = {"settings": {"train_frames": 4, "train_size": [64, 48], "test_sequences": 1, "test_frames": 2,
-                           "test_size": [64, 48], "model": "wasr_resnet18_imu", "minutes": 0.1,
-                           "precision": "32-true"},
-              "rows": [row], "curves": {}, "sequences": {"WaSR": {"synth01-00000000-00000001": figures}},
+    record = {"settings": {"recipe": "synthetic", "train_frames": 4, "samples_per_epoch": None, "train_size": [64, 48],
+                           "test_sequences": 1, "test_frames": 2, "test_size": [64, 48], "model": "ewasr_resnet18",
+                           "minutes": 0.1, "precision": "32-true"},
+              "main": "synthetic", "rows": [row], "curves": {}, "train_seconds": {"synthetic": 6.0},
+              "sequences": {"synthetic": {"synth01-00000000-00000001": figures}},
               "gallery": [{"file": "x.png", "sequence": "synth01", "frame": "00000000L", "tp": 0, "fp": 0, "fn": 0,
                            "edge_px": None}],
-              "samples": {"skipped": "no samples"}, "timings": {}, "machine": {"processor": "cpu", "cores": 2,
-                                                                                "platform": "linux", "torch": "2"}}
+              "samples": {"skipped": "no samples"}, "agreement": {"skipped": "no tf_outputs"}, "timings": {},
+              "machine": {"processor": "cpu", "cores": 2, "platform": "linux", "torch": "2"}}
     write_image(tmp_path / "x.png", np.zeros((4, 4, 3), np.uint8))
     page = render(record, tmp_path)
     assert "100.0%" not in page and "<td>n/a</td>" in page and "edge n/a" in page

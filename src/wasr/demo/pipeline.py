@@ -386,6 +386,7 @@ def _record(settings: DemoSettings, config, rows: list, untrained: _Scored, trai
                      "samples_per_epoch": d.samples_per_epoch, "batch_size": d.batch_size},
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cores": os.cpu_count(), "torch": torch.__version__},
+        "main": MAIN.key,  # the run the gallery, the real frames and the agreement are of
         "rows": rows,
         "curves": {v: t.curves for v, t in trained.items()},
         "train_seconds": {v: t.seconds for v, t in trained.items()},

@@ -9,7 +9,6 @@ from pathlib import Path
 from ..files import write_bytes_atomic
 from ..palettes import PROTOCOL_CLASSES
 from .charts import bar_chart, line_chart
-from .pipeline import MAIN
 
 STYLE = """
 body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -107,9 +106,9 @@ def render(record: dict, out: Path) -> str:
         real = (f'<p class="note">From {escape(samples["source"])}; no ground truth, so boxes are the '
                 "detections (yellow).</p>" + _figures(samples["items"], out, lambda i: escape(
                     f"{i['frame']}: {i['obstacles']} obstacles")))
-    main = next(r for r in rows if r["run"] == MAIN.key)
+    main = next(r for r in rows if r["run"] == record["main"])
     agreement = _agreement(record["agreement"], out, s["minutes"], main["steps"],
-                           record["train_seconds"][MAIN.key])
+                           record["train_seconds"][record["main"]])
     timings = _table(["stage", "seconds"], [[k, f"{v:.0f}"] for k, v in record["timings"].items()])
     m = record["machine"]
     per_epoch = s["samples_per_epoch"] or s["train_frames"]
