@@ -160,7 +160,7 @@ def test_without_the_tf_wasr_frames_the_report_says_the_measure_was_skipped(demo
     text = render(record, out)
     assert f"Skipped: {tmp_path}/tf_outputs not found: no agreement with the TF WaSR measured." in text
     assert "mIoU" not in text and "not accuracy" not in text
-    assert _agreement(None, None, tmp_path, tmp_path) == record["agreement"]  # what the demo records then
+    assert _agreement(None, None, tmp_path / "tf_outputs", tmp_path) == record["agreement"]  # what it records
     assert not (tmp_path / "agreement.png").exists()
 
 
@@ -234,4 +234,15 @@ def test_run_demo_refuses_what_wasr_demo_refuses_before_any_work(tmp_path):
         DemoSettings.quick(minutes=0.01)
     with pytest.raises(InputError, match="workers 0: give at least 1 process"):
         run_demo(tmp_path / "demo", DemoSettings.quick(), workers=0)
+    assert not (tmp_path / "demo").exists()
+
+
+def test_run_demo_refuses_a_tf_wasr_frame_without_its_mask_before_training(tmp_path):
+    frames = tmp_path / "samples" / "tf_outputs"
+    (frames / "masks").mkdir(parents=True)
+    (frames / "images").mkdir()
+    cv2.imwrite(str(frames / "images" / "a.png"), np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(InputError, match=f"^{frames}/masks/a.png: missing; every frame in {frames}/images needs its "
+                                         "mask there$"):
+        run_demo(tmp_path / "demo", DemoSettings.quick(samples=tmp_path / "samples"))
     assert not (tmp_path / "demo").exists()

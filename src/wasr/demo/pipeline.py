@@ -60,7 +60,7 @@ VARIANTS = (  # the paper's Table II on the recipe's frames: the full model and 
 class DemoSettings:
     """What the demo generates and how long it trains (``quick()`` for the test suite)."""
 
-    minutes: float = 8.0  # training budget per variant
+    minutes: float = 8.0  # training budget per model
     ablation: bool = False
     samples: Path | None = Path("../shared/samples")
     seed: int = 0
@@ -225,8 +225,13 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
 
     from .report import write_demo_report
 
+    from ..evaluation.agreement import reference_frames
+
     if workers < 1:  # refused before the data is made and the models trained
         raise InputError(f"workers {workers}: give at least 1 process to score frames")
+    tf_outputs = settings.samples / "tf_outputs" if settings.samples else None
+    if tf_outputs is not None and tf_outputs.is_dir():
+        reference_frames(tf_outputs)  # a frame without its mask is refused now, not after the training
     out = Path(out)
     with OutputFolder(out, "demo", overwrite=overwrite) as outputs, _quiet_lightning():
         clock = _Stages(outputs)
@@ -251,7 +256,7 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
         gallery = _gallery(mods, out / "predictions" / MAIN.key, main.scored.frames, settings.gallery,
                            out / "gallery")
         samples = _samples(main.detector, settings.samples, out / "samples")
-        agreement = _agreement(main_config, main.detector.weights, settings.samples, out)
+        agreement = _agreement(main_config, main.detector.weights, tf_outputs, out)
         for skipped in (samples, agreement):
             if "skipped" in skipped:
                 say(f"      {skipped['skipped']}")
@@ -263,17 +268,17 @@ def run_demo(out, settings: DemoSettings = DemoSettings(), overwrite: bool = Fal
         return DemoResult(out, write_demo_report(record, out), rows, agreement.get("line"))
 
 
-def _agreement(config, weights: Path, samples: Path | None, out: Path) -> dict:
-    """The trained model, at its training size, on the real frames of ``samples/tf_outputs`` against the
-    TF WaSR's masks of them (:func:`~wasr.evaluation.agreement.mask_agreement`); the sheet ``agreement.png``."""
+def _agreement(config, weights: Path, folder: Path | None, out: Path) -> dict:
+    """The trained model, at its training size, on the real frames of ``folder`` (``SAMPLES/tf_outputs``)
+    against the TF WaSR's masks of them (:func:`~wasr.evaluation.agreement.mask_agreement`); the sheet
+    ``agreement.png``."""
     from ..evaluation.agreement import agreement_sheet, mask_agreement
     from ..imageio import write_image
     from ..inference.detector import Detector
     from ..training.module import model_name
 
-    folder = samples / "tf_outputs" if samples else None
     if folder is None or not folder.is_dir():
-        return {"skipped": f"{samples}/tf_outputs not found: no agreement with the TF WaSR measured"}
+        return {"skipped": f"{folder} not found: no agreement with the TF WaSR measured"}
     detector = Detector(model_name(config), weights=weights, backend="torch", device="cpu",
                         size=tuple(config.data.size))
     agreement = mask_agreement(detector, folder)
