@@ -21,7 +21,7 @@ import platform
 import time
 from pathlib import Path
 
-from wasr.evaluation.agreement import TF_SAMPLES, agreement_sheet, mask_agreement
+from wasr.evaluation.agreement import TF_SAMPLES, agreement_sheet, mask_agreement, reference_frames
 from wasr.files import write_bytes_atomic
 from wasr.imageio import write_image
 from wasr.inference.detector import Detector
@@ -54,6 +54,7 @@ def main() -> None:
     if args.minutes is not None:
         overrides.append(f"trainer.max_minutes={args.minutes}")
     config = load_config(args.recipe, overrides)
+    reference_frames(args.frames)  # a missing or broken folder is refused now, not after the training
     record = {"recipe": args.recipe, "settings": args.settings, "cpu": cpu_flags(), "started": time.strftime("%F %T")}
     weights = args.weights
     if weights is None and not args.random_weights:
