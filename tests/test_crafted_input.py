@@ -111,8 +111,13 @@ def corrupt_bag(tmp_path_factory):
     assert cli("synth", "--layout", "rosbag", "--out", root, "--frames", 4, "--size", "64x48", "--seed", 4).exit_code == 0
     good = root / "synthetic.mcap"
     data = bytearray(good.read_bytes())
+    from mcap.reader import make_reader
+
+    with open(good, "rb") as f:
+        chunk = make_reader(f).get_summary().chunk_indexes[0]
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2  # inside the chunk's compressed records
     for k in range(50):
-        data[20000 + k] ^= 0x5A
+        data[middle + k] ^= 0x5A
     bad = root / "corrupt.mcap"
     bad.write_bytes(bytes(data))
     return good, bad
