@@ -17,25 +17,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
 from wasr.evaluation.agreement import TF_SAMPLES, agreement_sheet, mask_agreement, reference_frames
 from wasr.files import write_bytes_atomic
 from wasr.imageio import write_image
+from wasr.inference.backend_cache import cpu_model
+from wasr.inference.backends import native_bf16
 from wasr.inference.detector import Detector
 from wasr.training.config import load_config
 from wasr.training.trainer import train
-
-
-def cpu_flags() -> str:
-    try:
-        flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
-    except (OSError, StopIteration):
-        return platform.processor()
-    found = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "avx_vnni") if f" {f}" in flags]
-    return " ".join(found)
 
 
 def main() -> None:
@@ -55,7 +47,10 @@ def main() -> None:
         overrides.append(f"trainer.max_minutes={args.minutes}")
     config = load_config(args.recipe, overrides)
     reference_frames(args.frames)  # a missing or broken folder is refused now, not after the training
-    record = {"recipe": args.recipe, "settings": args.settings, "cpu": cpu_flags(), "started": time.strftime("%F %T")}
+    for stale in ("sim2real.json", "sim2real.png"):  # an earlier run's record never stands for this one
+        (args.out / stale).unlink(missing_ok=True)
+    record = {"recipe": args.recipe, "settings": args.settings, "cpu": cpu_model(), "native_bf16": native_bf16(),
+              "started": time.strftime("%F %T")}
     weights = args.weights
     if weights is None and not args.random_weights:
         started = time.perf_counter()

@@ -131,6 +131,10 @@ def test_the_benchmark_scores_the_real_frames_and_writes_its_record(tmp_path):
     assert 0 <= record["miou"] < 0.5 and record["miou"] == pytest.approx(np.mean(list(record["iou"].values())))
     assert f"**{record['miou']:.3f}**" in done.stdout
     assert (out / "sim2real.png").stat().st_size > 10_000
+    stale = out / "sim2real.json"  # a rerun that fails leaves no earlier record behind
+    failed = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim2real.py"), "--weights", str(tmp_path / "x"),
+                             "--frames", str(ROOT / TF_SAMPLES), "--out", str(out)], capture_output=True, text=True)
+    assert failed.returncode != 0 and not stale.exists() and not (out / "sim2real.png").exists()
     refused = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim2real.py"), "--frames", str(tmp_path / "no"),
                               "--out", str(tmp_path / "none")], capture_output=True, text=True, cwd=tmp_path)
     assert refused.returncode != 0 and "no frames (.jpg, .png) to score" in refused.stderr
