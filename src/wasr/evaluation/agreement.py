@@ -43,11 +43,11 @@ class Agreement:
     frames: list[FrameAgreement]
 
     def line(self) -> str:
-        parts = ", ".join(f"{c} {_percent(v)}" for c, v in self.iou.items())
+        parts = ", ".join(f"{c} {_three(v)}" for c, v in self.iou.items())
         return f"mIoU {self.miou:.3f} over {len(self.frames)} frames ({parts})"
 
 
-def _percent(value: float | None) -> str:
+def _three(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
