@@ -1,9 +1,12 @@
 """The synthetic scene generator: determinism, complete and consistent ground truth."""
 
+from dataclasses import replace
+
+import cv2
 import numpy as np
 import pytest
 
-from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence, make_world
+from wasr.data.synthetic import IGNORE, generate_scenes, generate_sequence, make_world, render_frame
 from wasr.geometry import horizon_line, horizon_mask
 
 SMALL = (256, 192)
@@ -120,3 +123,36 @@ def test_far_coasts_sit_thin_on_the_horizon_and_harbours_have_rows_of_moored_boa
     frame = next(generate_scenes(7, 1, SMALL, start=far))
     land = (frame.semantic == 0) & (frame.instances == 0)
     assert land.any() and land.sum(0).max() <= 0.1 * SMALL[1]  # a few rows over the horizon, not a hillside
+
+
+def _render(world):
+    return render_frame(world, 0.0, np.random.default_rng(0))
+
+
+def test_clouds_reach_the_horizon_unless_the_layer_ends_and_towns_dot_the_land_only():
+    """Skies, horizons and shores of the second realism round (issue 29)."""
+    worlds = [make_world(np.random.default_rng([7, 2, i]), SMALL) for i in range(80)]
+    assert max(abs(w.roll_motion[0]) for w in worlds) > 12  # heeling boats, cameras held by hand
+    assert max(abs(w.pitch_motion[0]) for w in worlds) > 4  # mounting tilts: the horizon off the centre row
+    assert any(w.town for w in worlds) and not any(w.town for w in worlds if w.facing == "open sea")
+
+    # a level camera without sensor noise or JPEG, the far clouds unhazed: the layer as painted
+    sky = replace(make_world(np.random.default_rng(3), SMALL, facing="open sea", obstacles=False), cloud_cover=0.8,
+                  exposure=0.8, cloud_haze=1000.0, noise=0.0, jpeg=0, roll_motion=(0.0, 0.0, 1.0, 0.0),
+                  pitch_motion=(0.0, 0.0, 1.0, 0.0))
+    def near_horizon(world):  # change from row to row over the sky rows just above the horizon
+        frame = _render(world)
+        top = int(frame.sea_edge.min())
+        return np.abs(np.diff(frame.image[top - 12:top - 3].astype(float), axis=0)).mean()
+    clouded, clear = near_horizon(replace(sky, clear_horizon=False)), near_horizon(replace(sky, clear_horizon=True))
+    assert clouded > 2 * clear and clouded > 1.5, (clouded, clear)  # bands of far cloud, or the sky's smooth gradient
+
+    coast = replace(make_world(np.random.default_rng(5), SMALL, facing="coast", obstacles=False), jpeg=0)
+    bare, town = _render(replace(coast, town=0.0)), _render(replace(coast, town=0.3))
+    assert np.array_equal(bare.semantic, town.semantic)
+    land = bare.semantic == 0
+    changed = np.abs(town.image.astype(int) - bare.image.astype(int)).max(2) > 12
+    near_land = cv2.dilate(land.view(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    sky = bare.semantic == 2
+    assert changed.any() and not (changed & sky & ~near_land).any()  # houses on the land (and in its reflection)
+    assert 0.05 < (changed & land).sum() / land.sum() < 0.6

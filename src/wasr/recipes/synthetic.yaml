@@ -4,6 +4,8 @@
 # against the TF WaSR's masks (benchmarks/README.md, "Synthetic scenes on real frames").
 # Why eWaSR: of the WaSR family it learns most per CPU second (2.4x the steps of wasr_resnet18 at
 # 256x192); no IMU input, since the real frames it should transfer to come without IMU data.
+# The rate decays (poly, per step) to zero at 1,200 steps, what a 2-core CPU trains in the 30 minutes: the
+# weights at the end are those of a settled model, not a draw from the swings of a constant rate.
 #   wasr train --config synthetic
 #   wasr train --config synthetic model.weights=runs/synthetic/final.safetensors data.train={format: mastr, root: MY_DATA}
 # Relative paths resolve against the working directory.
@@ -41,10 +43,10 @@ optim:
   momentum: 0.9
   weight_decay: 1.0e-06
   poly_power: 0.9
-  schedule: epoch
+  schedule: step
 trainer:
   epochs: 10000
-  max_steps: -1
+  max_steps: 1200
   max_minutes: 30
   precision: 32-true
   accelerator: cpu

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .world import MAX_ROLL_DEG, Thing, World
+from .world import HOUSE_COLORS, MAX_ROLL_DEG, Thing, World
 
 OBSTACLE, WATER, SKY = 0, 1, 2
 
@@ -66,12 +66,21 @@ def paint_sky(world: World, cv: Canvas) -> None:
     t = np.sqrt(np.clip(elevation / math.radians(25), 0, 1))[:, None]
     colors = world.sky_horizon * (1 - t) + world.sky_zenith * t
     cv.image[:top] = colors[:, None, :]
-    above = cv.horizon - cv.rows[:top]
-    clouds = (0.7 * _texture(world, "clouds", above * 0.5, cv.azimuth)
-              + 0.3 * _texture(world, "clouds_fine", above, cv.azimuth))
-    amount = np.clip((clouds - (1 - world.cloud_cover)) / 0.25, 0, 1)
-    amount *= np.clip(above / (0.08 * cv.height), 0, 1)[:, None]  # thinner at the horizon
-    shade = (235 - 40 * clouds)[..., None]
+    # a cloud layer seen in perspective: its texture foreshortened and fading into the haze toward the horizon
+    depth = np.minimum(1 / np.tan(np.maximum(elevation, 1e-3)), 40.0)[:, None]  # layer heights away
+    azimuth = np.radians(cv.azimuth)[None, :]
+    tile, smeared = world.textures["clouds"], world.textures["clouds_far"]
+    rows = np.floor(depth * np.cos(azimuth) * 64).astype(np.int64) % tile.shape[0]
+    cols = np.floor(depth * np.sin(azimuth) * 64).astype(np.int64) % tile.shape[1]
+    far = np.clip((depth - 4) / 8, 0, 1)  # where a pixel row spans many texels: bands, not aliasing
+    clouds = tile[rows, cols] * (1 - far) + smeared[rows, cols] * far
+    thick = np.clip((clouds - (1 - world.cloud_cover)) / 0.5, 0, 1)
+    amount = np.clip(thick * 2, 0, 1)
+    if world.clear_horizon:
+        amount *= np.clip((cv.horizon - cv.rows[:top]) / (0.08 * cv.height), 0, 1)[:, None]
+    shade = world.cloud_light * (1 - thick[..., None]) + world.cloud_dark * thick[..., None]
+    hazed = (1 - np.exp(-depth / world.cloud_haze))[..., None]
+    shade = shade * (1 - hazed) + world.sky_horizon * hazed
     cv.image[:top] += amount[..., None] * (shade - cv.image[:top])
 
 
@@ -133,11 +142,19 @@ def paint_shore(world: World, cv: Canvas, first: int, field: np.ndarray) -> None
         r1 = int(np.clip(np.ceil(edge[present].max()) + 1, r0, cv.height))
         band = rows[r0:r1]
         land = present[None, :] & (band >= top[None, :]) & (band < edge[None, :])
-        texture = (0.65 * _texture(world, "land", band[:, 0] - cv.horizon + 128, cv.azimuth)
-                   + 0.35 * _texture(world, "land_fine", band[:, 0] - cv.horizon + 128, cv.azimuth))
-        shade = (0.55 + 0.7 * texture)[..., None]
+        tex_rows = band[:, 0] - cv.horizon + 128
+        coarse = _texture(world, "land", tex_rows, cv.azimuth)
+        texture = 0.65 * coarse + 0.35 * _texture(world, "land_fine", tex_rows, cv.azimuth)
+        cover = np.clip((coarse - 0.3) * 2.5, 0, 1)[..., None]  # patches of the second cover
+        color = (world.land_color * (1 - cover) + world.land_color2 * cover) * (0.55 + 0.7 * texture)[..., None]
+        if world.town:  # houses: light walls and red roofs dotted over the land
+            houses = _texture(world, "houses", tex_rows, cv.azimuth)
+            built = (houses > 1 - world.town)[..., None]
+            kind = np.minimum((houses * 97 % 1 * len(HOUSE_COLORS)).astype(np.int64), len(HOUSE_COLORS) - 1)
+            color = np.where(built, np.asarray(HOUSE_COLORS, np.float32)[kind] * (0.8 + 0.3 * texture[..., None]),
+                             color)
         hazed = (1 - np.exp(-distance / world.visibility))[None, :, None]  # far shores fade into the haze
-        color = world.land_color * shade * (1 - hazed) + world.haze_color.astype(np.float32) * hazed
+        color = color * (1 - hazed) + world.haze_color.astype(np.float32) * hazed
         cv.image[r0:r1][land] = color[land]
         cv.labels[r0:r1][land] = OBSTACLE
     for b in world.buildings:
@@ -304,5 +321,5 @@ def paint_foam(world: World, cv: Canvas, t: float) -> None:
 def paint_haze(world: World, cv: Canvas) -> None:
     r0 = int(np.clip(cv.horizon - 6 * world.haze_px, 0, cv.height))
     r1 = int(np.clip(cv.horizon + 6 * world.haze_px, r0, cv.height))
-    weight = 0.75 * np.exp(-np.abs(cv.rows[r0:r1] - cv.horizon) / world.haze_px)[:, None, None]
+    weight = world.haze_strength * np.exp(-np.abs(cv.rows[r0:r1] - cv.horizon) / world.haze_px)[:, None, None]
     cv.image[r0:r1] += weight * (world.haze_color.astype(np.float32) - cv.image[r0:r1])

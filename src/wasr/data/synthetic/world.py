@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 FACINGS = ("open sea", "coast", "harbour")
-MAX_ROLL_DEG = 12.0
+MAX_ROLL_DEG = 20.0
 
 
 @dataclass
@@ -70,11 +70,18 @@ class World:
     haze_color: np.ndarray
     haze_px: float
     cloud_cover: float
+    cloud_light: np.ndarray  # the lit tops and the shaded bases of the clouds
+    cloud_dark: np.ndarray
+    cloud_haze: float  # layer heights over which far clouds fade into the horizon's colour
+    clear_horizon: bool  # the cloud layer ends before the horizon
+    haze_strength: float
     water_far: np.ndarray
     water_near: np.ndarray
     waves: np.ndarray  # rows of (amplitude, wavenumber, direction_rad, omega, phase)
     glitter_azimuth: float | None
     land_color: np.ndarray
+    land_color2: np.ndarray  # patches of another cover (woods against fields, rock against scrub)
+    town: float  # share of the land covered by houses (0: none)
     textures: dict = field(repr=False, default_factory=dict)
     # the shore, sampled over azimuth -90..90 degrees (index = azimuth + 90, 0.25 degree steps)
     shore_present: np.ndarray | None = None
@@ -128,6 +135,9 @@ LAND_COLORS = ([70, 90, 55], [110, 100, 85], [120, 120, 115], [55, 65, 50], [150
 #: Skies as seen by small boat cameras: clear, hazy, overcast, and washed out (the camera exposed for the water).
 SKIES = {"clear": ([70, 120, 200], [185, 205, 225]), "hazy": ([150, 175, 205], [215, 220, 225]),
          "overcast": ([150, 160, 170], [200, 205, 210]), "washed out": ([225, 235, 240], [250, 252, 252])}
+#: The grey of the clouds' lit side under each sky (their bases are darker).
+CLOUDS = {"clear": 242, "hazy": 225, "overcast": 180, "washed out": 246}
+HOUSE_COLORS = ([235, 230, 220], [225, 200, 160], [190, 90, 60], [200, 195, 190])
 #: Water hues, near the camera (the far water mirrors the sky).
 WATERS = ([25, 60, 85], [35, 75, 70], [50, 70, 65], [45, 55, 60], [60, 70, 50], [30, 50, 75], [70, 90, 95])
 
@@ -142,8 +152,10 @@ def _look(rng) -> dict:
     gains = np.exp(rng.normal(0, 0.06, 3))
     if rng.random() < 0.2:  # a tinted camera (the green cast of cheap sensors)
         gains *= np.exp(np.array([-1.0, 1.0, -0.5]) * abs(rng.normal(0, 0.1)))
+    light = _color(rng, [CLOUDS[sky]] * 3, 10)
     return {"zenith": zenith, "horizon": horizon, "haze": _color(rng, horizon * 0.5 + 105, 8),
             "clouds": rng.uniform(0.1, 0.9) if sky == "clear" else rng.uniform(0.4, 1.0),
+            "cloud_light": light, "cloud_dark": (light * rng.uniform(0.55, 0.9)).astype(np.uint8),
             "water_near": near, "water_far": far.astype(np.uint8), "sun": sky in ("clear", "hazy"),
             "chop": rng.uniform(4, 16), "white_balance": (gains / gains.mean()).astype(np.float32)}
 
@@ -185,6 +197,14 @@ def _small(rng, distance, lateral):
                  np.array([[230, 200, 40], [200, 40, 30]], np.uint8)[rng.permutation(2)], draft=0.2)
 
 
+def _periodic(rng, cells: tuple[int, int], size: int):
+    """A smooth random tile of size x size that repeats seamlessly (cubic resize of a tile among its copies)."""
+    import cv2
+
+    tiled = np.tile(rng.random(cells).astype(np.float32), (3, 3))
+    return cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)[size:2 * size, size:2 * size]
+
+
 def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | None = None,
                obstacles: bool | None = None) -> World:
     """Draw a world.  ``facing`` and ``obstacles`` force those choices (for tests and demos)."""
@@ -205,15 +225,22 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     world = World(
         size=size, facing=facing, f=f, cx=(w - 1) / 2 + rng.normal(0, 0.01 * w),
         cy=(h - 1) / 2 + rng.normal(0, 0.01 * h), camera_height=rng.uniform(0.7, 2.0),
-        roll_motion=(rng.normal(0, 3.0), rng.uniform(0.5, 4), rng.uniform(3, 8), rng.uniform(0, 2 * math.pi)),
-        pitch_motion=(rng.normal(0, 1.5), rng.uniform(0.2, 1.5), rng.uniform(2, 6), rng.uniform(0, 2 * math.pi)),
+        # a quarter of the boats heel, or their camera is held by hand: a horizon rolled well over 10 degrees
+        roll_motion=(rng.normal(0, 3.0 if rng.random() < 0.75 else 10.0), rng.uniform(0.5, 4), rng.uniform(3, 8),
+                     rng.uniform(0, 2 * math.pi)),
+        # the camera's mounting tilt: the horizon up to a sixth of the height off the centre row
+        pitch_motion=(rng.normal(0, 3.0), rng.uniform(0.2, 1.5), rng.uniform(2, 6), rng.uniform(0, 2 * math.pi)),
         yaw_rate=rng.normal(0, 1.0), speed=rng.uniform(0, 4),
         imu_offsets=(rng.normal(0, 2.0), rng.normal(0, 3.0)), imu_noise=0.15,
         sky_zenith=look["zenith"], sky_horizon=look["horizon"], haze_color=look["haze"],
-        haze_px=rng.uniform(0.005, 0.04) * h, cloud_cover=look["clouds"],
+        haze_px=rng.uniform(0.005, 0.04) * h, cloud_cover=look["clouds"], cloud_light=look["cloud_light"],
+        cloud_dark=look["cloud_dark"], cloud_haze=rng.uniform(10, 80), clear_horizon=bool(rng.random() < 0.3),
+        haze_strength=rng.uniform(0.1, 0.75),
         water_far=look["water_far"], water_near=look["water_near"], waves=waves,
         glitter_azimuth=rng.uniform(-20, 20) if (look["sun"] and rng.random() < 0.6) else None,
         land_color=_color(rng, LAND_COLORS[rng.integers(len(LAND_COLORS))], 14),
+        land_color2=_color(rng, LAND_COLORS[rng.integers(len(LAND_COLORS))], 14),
+        town=rng.uniform(0.03, 0.25) if facing != "open sea" and rng.random() < 0.45 else 0.0,
         exposure=float(np.exp(rng.normal(0.1, 0.25))), white_balance=look["white_balance"],
         saturation=float(rng.uniform(0.45, 1.15)), blur=float(rng.uniform(0.3, 1.4)),
         noise=float(rng.uniform(0.5, 3.0)), jpeg=int(rng.integers(35, 96)),
@@ -221,13 +248,17 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     )
     # textures: noise fields indexed by azimuth so that they move with the boat's yaw
     tex_w, tex_h = 1440, max(h, 256)
-    for name, cells in (("clouds", (6, 40)), ("clouds_fine", (24, 160)), ("land", (48, 360)),
-                        ("land_fine", (tex_h // 3, tex_w // 3))):
+    for name, cells in (("land", (48, 360)), ("land_fine", (tex_h // 3, tex_w // 3))):
         coarse = rng.random(cells).astype(np.float32)
         world.textures[name] = cv2.resize(coarse, (tex_w, tex_h), interpolation=cv2.INTER_CUBIC)
+    world.textures["houses"] = cv2.resize(rng.random((tex_h // 2, tex_w // 2)).astype(np.float32), (tex_w, tex_h),
+                                          interpolation=cv2.INTER_NEAREST)
+    # the cloud layer: a tile of 8 x 8 layer heights at 64 texels per layer height
+    clouds = 0.65 * _periodic(rng, (8, 8), 512) + 0.35 * _periodic(rng, (40, 40), 512)
+    smeared = cv2.GaussianBlur(np.tile(clouds, (3, 3)), (0, 0), sigmaX=2, sigmaY=24)[512:1024, 512:1024]
+    world.textures["clouds"], world.textures["clouds_far"] = clouds, smeared  # the far one smeared along the depth
     # wind chop on the water: a tile of 128 x 128 metres at 0.25 m per texel, crests across the view
-    tiled = np.tile(rng.random((128, 32)).astype(np.float32), (3, 3))  # resized as a tile of its neighbours: periodic
-    chop = cv2.resize(tiled, (1536, 1536), interpolation=cv2.INTER_CUBIC)[512:1024, 512:1024]
+    chop = _periodic(rng, (128, 32), 512)
     world.textures["chop"] = (chop - chop.mean()) * look["chop"] * 2.5
     n = 721  # azimuth samples, 0.25 degrees apart
     distant = facing == "coast" and rng.random() < 1 / 3  # a far coast, a few pixels over the horizon
