@@ -62,6 +62,11 @@ def demo(tmp_path_factory):
     return out, result.stdout
 
 
+def _f1(row) -> str:
+    """A row's F1 as the demo shows it: "n/a" where nothing was there to score (no obstacle, none found)."""
+    return "n/a" if row["f1"] is None else f"{row['f1']:.1%}"
+
+
 def test_the_demo_writes_data_runs_scores_and_a_report(demo):
     out, stdout = demo
     record = json.loads((out / "demo.json").read_text())
@@ -82,7 +87,7 @@ def test_the_demo_writes_data_runs_scores_and_a_report(demo):
         assert len(list((out / "predictions" / row["run"]).rglob("*.png"))) == frames
         # the printed table carries each row's F1
         line = next(x for x in stdout.splitlines() if x.startswith(row["model"] + " "))
-        assert f"{row['f1']:.1%}" in line
+        assert _f1(row) in line
     assert not (out / "data" / "mastr").exists(), "the recipe draws its training frames; none are written"
     for row in record["rows"][1:]:
         weights = out / "train" / row["run"] / "final.safetensors"
@@ -132,7 +137,7 @@ def test_the_report_is_self_contained_and_shows_every_artefact(demo):
     assert ("in bfloat16 mixed precision" if precision == "bf16-mixed" else "per model on the CPU, in float32") in text
     assert not re.search(r"""(src|href)=["']?(http|//)""", text), "nothing is fetched from the network"
     for row in record["rows"]:
-        assert row["model"] in page.cells and f"{row['f1']:.1%}" in page.cells
+        assert row["model"] in page.cells and _f1(row) in page.cells
     for name in record["sequences"]["synthetic"]:
         assert name in page.cells
     gallery = record["gallery"][0]

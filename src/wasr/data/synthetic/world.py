@@ -198,11 +198,17 @@ def _small(rng, distance, lateral):
 
 
 def _periodic(rng, cells: tuple[int, int], size: int):
-    """A smooth random tile of size x size that repeats seamlessly (cubic resize of a tile among its copies)."""
+    """A smooth random tile of size x size that repeats seamlessly: the cubic resize of random cells
+    wrapped by two cells on every side (what the cubic kernel reads), the margin cut off.  ``size`` is a
+    multiple of both cell counts."""
     import cv2
 
-    tiled = np.tile(rng.random(cells).astype(np.float32), (3, 3))
-    return cv2.resize(tiled, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)[size:2 * size, size:2 * size]
+    (ch, cw), margin = cells, 2
+    wrapped = np.pad(rng.random(cells).astype(np.float32), margin, mode="wrap")
+    big = cv2.resize(wrapped, (size * (cw + 2 * margin) // cw, size * (ch + 2 * margin) // ch),
+                     interpolation=cv2.INTER_CUBIC)
+    top, left = size * margin // ch, size * margin // cw
+    return big[top:top + size, left:left + size]
 
 
 def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | None = None,
@@ -254,8 +260,11 @@ def make_world(rng: np.random.Generator, size: tuple[int, int], facing: str | No
     world.textures["houses"] = cv2.resize(rng.random((tex_h // 2, tex_w // 2)).astype(np.float32), (tex_w, tex_h),
                                           interpolation=cv2.INTER_NEAREST)
     # the cloud layer: a tile of 8 x 8 layer heights at 64 texels per layer height
-    clouds = 0.65 * _periodic(rng, (8, 8), 512) + 0.35 * _periodic(rng, (40, 40), 512)
-    smeared = cv2.GaussianBlur(np.tile(clouds, (3, 3)), (0, 0), sigmaX=2, sigmaY=24)[512:1024, 512:1024]
+    clouds = 0.65 * _periodic(rng, (8, 8), 512) + 0.35 * _periodic(rng, (32, 32), 512)
+    smeared = np.tile(clouds, (3, 1))
+    for _ in range(2):  # two box passes along the rows: close to a Gaussian of 24 texels, at a box filter's cost
+        smeared = cv2.blur(smeared, (1, 61))
+    smeared = smeared[512:1024]
     world.textures["clouds"], world.textures["clouds_far"] = clouds, smeared  # the far one smeared along the depth
     # wind chop on the water: a tile of 128 x 128 metres at 0.25 m per texel, crests across the view
     chop = _periodic(rng, (128, 32), 512)
