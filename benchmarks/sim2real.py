@@ -33,7 +33,8 @@ from wasr.training.trainer import train
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--recipe", default="synthetic")
-    parser.add_argument("--minutes", type=float, default=None, help="training budget (default: the recipe's)")
+    parser.add_argument("--minutes", type=float, default=None,
+                        help="training budget (default: the recipe's); the recipe's trainer.max_steps still bounds it")
     parser.add_argument("--out", type=Path, default=Path("runs/sim2real"))
     parser.add_argument("--frames", type=Path, default=TF_SAMPLES, help="images/ and masks/ of the real frames")
     chosen = parser.add_mutually_exclusive_group()

@@ -8,6 +8,7 @@
 # weights at the end are those of a settled model, not a draw from the swings of a constant rate.
 #   wasr train --config synthetic
 #   wasr train --config synthetic model.weights=runs/synthetic/final.safetensors data.train={format: mastr, root: MY_DATA}
+#       (1,200 steps again; trainer.max_steps=-1 trainer.epochs=N to count in epochs instead)
 # Relative paths resolve against the working directory.
 seed: 0
 output: runs/synthetic

@@ -67,11 +67,11 @@ def paint_sky(world: World, cv: Canvas) -> None:
     colors = world.sky_horizon * (1 - t) + world.sky_zenith * t
     cv.image[:top] = colors[:, None, :]
     # a cloud layer seen in perspective: its texture foreshortened and fading into the haze toward the horizon
-    depth = np.minimum(1 / np.tan(np.maximum(elevation, 1e-3)), 40.0)[:, None]  # layer heights away
+    depth = np.minimum(1 / np.tan(np.maximum(elevation, 1e-3)), 40.0).astype(np.float32)[:, None]  # layer heights
     azimuth = np.radians(cv.azimuth).astype(np.float32)[None, :]
     tile, smeared = world.textures["clouds"], world.textures["clouds_far"]  # 512 x 512: "& 511" wraps them
-    rows = (depth.astype(np.float32) * (np.cos(azimuth) * 64)).astype(np.int32) & 511
-    cols = (depth.astype(np.float32) * (np.sin(azimuth) * 64)).astype(np.int32) & 511
+    rows = (depth * (np.cos(azimuth) * 64)).astype(np.int32) & 511
+    cols = (depth * (np.sin(azimuth) * 64)).astype(np.int32) & 511
     far = np.clip((depth - 4) / 8, 0, 1)  # where a pixel row spans many texels: bands, not aliasing
     clouds = tile[rows, cols] * (1 - far) + smeared[rows, cols] * far
     thick = np.clip((clouds - (1 - world.cloud_cover)) / 0.5, 0, 1)
