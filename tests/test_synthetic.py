@@ -156,3 +156,20 @@ def test_clouds_reach_the_horizon_unless_the_layer_ends_and_towns_dot_the_land_o
     sky = bare.semantic == 2
     assert changed.any() and not (changed & sky & ~near_land).any()  # houses on the land (and in its reflection)
     assert 0.05 < (changed & land).sum() / land.sum() < 0.6
+
+
+def test_under_a_cloud_bank_the_sky_darkens_toward_the_horizon():
+    """Bright high cloud over a grey bank on the horizon (issue 29's third round): the sky above the
+    horizon darker than the sky above it, as in the washed-out frames a camera exposed for the water takes."""
+    worlds = [make_world(np.random.default_rng([7, 2, i]), SMALL, facing="open sea", obstacles=False)
+              for i in range(80)]
+    def darkening(world):  # sky brightness at the top rows less that just over the horizon
+        level = replace(world, cloud_cover=0.0, exposure=0.8, noise=0.0, jpeg=0, roll_motion=(0.0, 0.0, 1.0, 0.0),
+                        pitch_motion=(0.0, 0.0, 1.0, 0.0))
+        frame = _render(level)
+        top = int(frame.sea_edge.min())
+        return frame.image[:8].mean() - frame.image[top - 6:top - 2].mean()
+    banks = [w for w in worlds if w.sky_zenith.mean() > w.sky_horizon.mean()]
+    assert 4 <= len(banks) <= 24  # about one world in seven
+    assert all(darkening(w) > 20 for w in banks[:3])
+    assert all(darkening(w) < 0 for w in [w for w in worlds if w not in banks][:3])  # other skies brighten

@@ -132,11 +132,13 @@ BUOY_COLORS = ([220, 30, 25], [240, 200, 20], [20, 140, 60], [250, 120, 20])
 
 
 LAND_COLORS = ([70, 90, 55], [110, 100, 85], [120, 120, 115], [55, 65, 50], [150, 140, 120], [85, 80, 90])
-#: Skies as seen by small boat cameras: clear, hazy, overcast, and washed out (the camera exposed for the water).
+#: Skies as seen by small boat cameras: clear, hazy, overcast, washed out (the camera exposed for the water), and
+#: a cloud bank (bright high cloud, the grey bank on the horizon darker than the sky above it).
 SKIES = {"clear": ([70, 120, 200], [185, 205, 225]), "hazy": ([150, 175, 205], [215, 220, 225]),
-         "overcast": ([150, 160, 170], [200, 205, 210]), "washed out": ([225, 235, 240], [250, 252, 252])}
+         "overcast": ([150, 160, 170], [200, 205, 210]), "washed out": ([225, 235, 240], [250, 252, 252]),
+         "cloud bank": ([240, 244, 248], [150, 158, 160])}
 #: The grey of the clouds' lit side under each sky (their bases are darker).
-CLOUDS = {"clear": 242, "hazy": 225, "overcast": 180, "washed out": 246}
+CLOUDS = {"clear": 242, "hazy": 225, "overcast": 180, "washed out": 246, "cloud bank": 200}
 HOUSE_COLORS = ([235, 230, 220], [225, 200, 160], [190, 90, 60], [200, 195, 190])
 #: Water hues, near the camera (the far water mirrors the sky).
 WATERS = ([25, 60, 85], [35, 75, 70], [50, 70, 65], [45, 55, 60], [60, 70, 50], [30, 50, 75], [70, 90, 95])
@@ -144,7 +146,7 @@ WATERS = ([25, 60, 85], [35, 75, 70], [50, 70, 65], [45, 55, 60], [60, 70, 50], 
 
 def _look(rng) -> dict:
     """Sky, water and camera colours: realistic ranges, randomised where a model must not rely on them."""
-    sky = list(SKIES)[rng.choice(len(SKIES), p=[0.35, 0.25, 0.25, 0.15])]
+    sky = list(SKIES)[rng.choice(len(SKIES), p=[0.3, 0.2, 0.2, 0.15, 0.15])]
     zenith, horizon = (_color(rng, c, 12) for c in SKIES[sky])
     near = _color(rng, WATERS[rng.integers(len(WATERS))], 12)
     mirror = rng.uniform(0.35, 0.85)  # how much of the sky the far water reflects
