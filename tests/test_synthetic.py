@@ -129,6 +129,12 @@ def _render(world):
     return render_frame(world, 0.0, np.random.default_rng(0))
 
 
+def _level(world, **changes):
+    """The world through a level camera without sensor noise or JPEG: the scene as painted."""
+    return replace(world, exposure=0.8, noise=0.0, jpeg=0, roll_motion=(0.0, 0.0, 1.0, 0.0),
+                   pitch_motion=(0.0, 0.0, 1.0, 0.0), **changes)
+
+
 def test_clouds_reach_the_horizon_unless_the_layer_ends_and_towns_dot_the_land_only():
     """Skies, horizons and shores of the second realism round (issue 29)."""
     worlds = [make_world(np.random.default_rng([7, 2, i]), SMALL) for i in range(80)]
@@ -136,10 +142,9 @@ def test_clouds_reach_the_horizon_unless_the_layer_ends_and_towns_dot_the_land_o
     assert max(abs(w.pitch_motion[0]) for w in worlds) > 4  # mounting tilts: the horizon off the centre row
     assert any(w.town for w in worlds) and not any(w.town for w in worlds if w.facing == "open sea")
 
-    # a level camera without sensor noise or JPEG, the far clouds unhazed: the layer as painted
-    sky = replace(make_world(np.random.default_rng(3), SMALL, facing="open sea", obstacles=False), cloud_cover=0.8,
-                  exposure=0.8, cloud_haze=1000.0, noise=0.0, jpeg=0, roll_motion=(0.0, 0.0, 1.0, 0.0),
-                  pitch_motion=(0.0, 0.0, 1.0, 0.0))
+    # the far clouds unhazed: the layer as painted
+    sky = _level(make_world(np.random.default_rng(3), SMALL, facing="open sea", obstacles=False), cloud_cover=0.8,
+                 cloud_haze=1000.0)
     def near_horizon(world):  # change from row to row over the sky rows just above the horizon
         frame = _render(world)
         top = int(frame.sea_edge.min())
@@ -164,9 +169,7 @@ def test_under_a_cloud_bank_the_sky_darkens_toward_the_horizon():
     worlds = [make_world(np.random.default_rng([7, 2, i]), SMALL, facing="open sea", obstacles=False)
               for i in range(80)]
     def darkening(world):  # sky brightness at the top rows less that just over the horizon
-        level = replace(world, cloud_cover=0.0, exposure=0.8, noise=0.0, jpeg=0, roll_motion=(0.0, 0.0, 1.0, 0.0),
-                        pitch_motion=(0.0, 0.0, 1.0, 0.0))
-        frame = _render(level)
+        frame = _render(_level(world, cloud_cover=0.0))
         top = int(frame.sea_edge.min())
         return frame.image[:8].mean() - frame.image[top - 6:top - 2].mean()
     banks = [w for w in worlds if w.sky_zenith.mean() > w.sky_horizon.mean()]
