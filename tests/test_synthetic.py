@@ -163,6 +163,23 @@ def test_clouds_reach_the_horizon_unless_the_layer_ends_and_towns_dot_the_land_o
     assert 0.05 < (changed & land).sum() / land.sum() < 0.6
 
 
+def test_the_sky_glows_over_the_horizon_and_the_water_takes_the_haze_by_its_distance():
+    """Aerial perspective (issue 29's fourth round): the haze brightens the sky just over the horizon only;
+    the water below takes it by distance, so the sea's horizon is a crisp line in clear air, soft in fog."""
+    world = _level(make_world(np.random.default_rng(3), SMALL, facing="open sea", obstacles=False), cloud_cover=0.0,
+                   blur=0.3, haze_px=4.0)
+    def frame(strength, visibility):
+        return _render(replace(world, haze_strength=strength, visibility=visibility)).image.astype(float)
+    def change(a, b):  # per row, the mean change in grey levels
+        return np.abs(a - b).mean(2).mean(1)
+    top = int(_render(world).sea_edge.min())
+    plain, glowing, fog = frame(0.0, 40000.0), frame(0.75, 40000.0), frame(0.0, 300.0)
+    assert (change(glowing, plain)[top - 6:top - 2] > 2).all()  # the sky glows (without it: no change at all)
+    assert np.array_equal(glowing[top + 4:], plain[top + 4:])  # the water in clear air: untouched by the glow
+    fading = change(fog, plain)
+    assert fading[top + 4] > 5 and fading[top + 4] > fading[top + 40] + 5  # in fog the far water fades the most
+
+
 def test_under_a_cloud_bank_the_sky_darkens_toward_the_horizon():
     """Bright high cloud over a grey bank on the horizon (issue 29's third round): the sky above the
     horizon darker than the sky above it, as in the washed-out frames a camera exposed for the water takes."""

@@ -68,13 +68,13 @@ class World:
     sky_zenith: np.ndarray
     sky_horizon: np.ndarray
     haze_color: np.ndarray
-    haze_px: float
+    haze_px: float  # rows over which the haze's glow on the sky fades upward from the horizon
     cloud_cover: float
     cloud_light: np.ndarray  # the lit tops and the shaded bases of the clouds
     cloud_dark: np.ndarray
     cloud_haze: float  # layer heights over which far clouds fade into the horizon's colour
     clear_horizon: bool  # the cloud layer ends before the horizon
-    haze_strength: float
+    haze_strength: float  # the glow's weight at the horizon (the water takes the haze by visibility)
     water_far: np.ndarray
     water_near: np.ndarray
     waves: np.ndarray  # rows of (amplitude, wavenumber, direction_rad, omega, phase)
@@ -97,7 +97,7 @@ class World:
     blur: float = 0.6  # Gaussian sigma of the lens, pixels at 512 px width
     noise: float = 1.0  # sensor noise, multiples of the base field's 2.5 grey levels
     jpeg: int = 0  # JPEG quality the camera compresses with (0: none)
-    visibility: float = 20000.0  # metres at which the haze hides two thirds of a colour
+    visibility: float = 20000.0  # metres at which the haze hides two thirds of a colour (shores, water)
     noise_seed: int = 0
 
     @property
