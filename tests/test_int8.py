@@ -24,6 +24,9 @@ from wasr.inference.quantize import (CalibrationFrame, float_convolutions, gener
 pytest.importorskip("nncf")
 pytest.importorskip("openvino")
 SIZE = (128, 96)
+#: Frames the accuracy-control tests calibrate and measure on: enough that the plain int8 network misses some
+#: pixel of them (two open scenes can agree everywhere; of four generated scenes three disagree somewhere).
+CONTROL_FRAMES = 4
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +70,7 @@ def test_min_agreement_puts_layers_back_to_float_until_int8_agrees(weights):
     """NNCF's accuracy control with the argmax agreement on the calibration frames as its metric: layers go
     back to float32 until int8 agrees as much as asked (here every pixel), where the plain int8 network agreed
     less."""
-    calibration = generated_calibration(SIZE, count=2)
+    calibration = generated_calibration(SIZE, count=CONTROL_FRAMES)
     detector = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, calibration=calibration,
                         min_agreement=1.0)
     plain = Detector("wasr_resnet18_imu", weights, backend="openvino-int8", size=SIZE, calibration=calibration)
@@ -93,7 +96,7 @@ def test_min_agreement_not_reached_is_an_error(weights, monkeypatch):
                             model, calibration, **{k: settings[k] for k in ("subset_size", "preset", "ignored_scope")}))
     detector = Detector("wasr_resnet18_imu", weights, backend="openvino", size=SIZE)
     inputs = [backends.feeds(*detector.preprocess.inputs([f.image], [f.horizon]))
-              for f in generated_calibration(SIZE, count=2)]
+              for f in generated_calibration(SIZE, count=CONTROL_FRAMES)]
     with pytest.raises(InputError, match=r"agrees only \d+\.\d\d% .* below the 100\.00% asked"):
         quantize_network(detector.network.openvino(), inputs, min_agreement=1.0)
 
