@@ -48,7 +48,7 @@ def int8(weights):
 
 def test_int8_agrees_with_float32_and_keeps_the_first_convolution_and_the_classifier_float(int8):
     assert int8.precision == "int8"
-    # 97.05% measured (98.96% before the generator's fifth sky moved the fitted weights); auto asks for 99.5%
+    # 99.13% measured with generator v6 (97.05% with v5: the fitted weights move with the generator); auto asks 99.5%
     assert measure_agreement(int8, "openvino-int8", frames=3) > 0.95
     kept = float_convolutions(int8.network.int8.model)
     classifier = [f"__module.net.decoder.aspp.convs.{i}.0/aten::_convolution/Convolution" for i in range(4)]
