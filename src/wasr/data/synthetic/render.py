@@ -318,17 +318,16 @@ def paint_foam(world: World, cv: Canvas, t: float) -> None:
         cv2.ellipse(cv.image, (int(u), int(v)), (max(1, int(rx)), max(1, int(ry))), 0, 0, 360, color, -1)
 
 
-def paint_haze(world: World, cv: Canvas) -> None:
+def paint_haze(world: World, cv: Canvas, first: int, distance: np.ndarray) -> None:
     """Aerial perspective at the horizon: the sky glows toward the haze's colour over the horizon, the
-    water takes the haze by its distance, so the sea's horizon stays a crisp line unless the air is thick."""
+    water takes the haze by its distance, so the sea's horizon stays a crisp line unless the air is thick.
+    ``first`` and ``distance``: the first water row and the distance of each water row (``paint_water``'s)."""
     haze = world.haze_color.astype(np.float32)
     r0 = int(np.clip(cv.horizon - 6 * world.haze_px, 0, cv.height))
     r1 = int(np.clip(math.ceil(cv.horizon) + 1, r0, cv.height))
     glow = world.haze_strength * np.exp(-np.abs(cv.horizon - cv.rows[r0:r1]) / world.haze_px)[:, None]
     glow = glow * (cv.labels[r0:r1] == SKY)
     cv.image[r0:r1] += glow[..., None] * (haze - cv.image[r0:r1])
-    first = int(np.clip(math.floor(cv.horizon) + 1, 0, cv.height))
-    distance = cv.hcam / np.tan(np.maximum(cv.depression[first:], 1e-4))
     hazed = 1 - np.exp(-distance / world.visibility)
     last = first + int(np.count_nonzero(hazed > 0.01))  # distance falls row by row below the horizon
     weight = hazed[:last - first, None] * (cv.labels[first:last] == WATER)

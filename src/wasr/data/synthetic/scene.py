@@ -171,7 +171,7 @@ def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "
     paint_foam(world, canvas, t)
     paint_shore(world, canvas, first, field)
     drawn = paint_things(world, canvas, t, first, field)
-    paint_haze(world, canvas)
+    paint_haze(world, canvas, first, distance)
 
     w, h = world.size
     image = _rotate(world, canvas, roll, canvas.image, nearest=False)
