@@ -151,11 +151,11 @@ def live(model: str, fps: float, seconds: float, backend: str, pacing: str) -> d
 
     frames = list(generate_sequence(seed=3, frames=10, size=(640, 480)))
     detector, times = Detector(model, None, backend=backend), []
-    for frame in frames[:6]:  # one inference, alone, for the comparison
+    for frame in frames[:3] + frames * 2:  # one inference, alone, for the comparison: 3 to warm up, 20 timed
         start = time.perf_counter()
         detector.detect(frame.image, roll=1.0, pitch=2.0, calibration=Calibration(frame.K, None, (640, 480)))
         times.append(time.perf_counter() - start)
-    inference, detector = statistics.median(times[1:]), None
+    inference, detector = statistics.median(times[3:]), None
     participant = dds.Participant()
     images = participant.writer("/camera/image_raw", ros.IMAGE, qos=dds.SENSOR_DATA)
     imu = participant.writer("/imu/data", ros.IMU, qos=dds.SENSOR_DATA)

@@ -17,7 +17,7 @@ from wasr.data.synthetic import generate_scenes, generate_sequence
 from wasr.data.synthetic.writers import write_mastr, write_mods
 from wasr.models import fitting_models
 from wasr.models.checkpoints import load_strict
-from wasr.models.pspnet import adaptive_average
+from wasr.models.blocks import adaptive_average
 from wasr.models.segnet import VGGEncoder, unpool
 from wasr.training.config import load_config
 from wasr.training.module import WaSRTraining, parameter_groups
@@ -110,7 +110,7 @@ def test_published_deeplab_checkpoints_load_into_deeplabv3(tmp_path):
 def test_pooling_and_unpooling_equal_torch_and_export():
     x = torch.randn(2, 4, 13, 17)
     for bins in (1, 2, 3, 6):
-        assert torch.allclose(adaptive_average(x, bins), F.adaptive_avg_pool2d(x, bins), atol=1e-6)
+        assert torch.allclose(adaptive_average(x, bins, bins), F.adaptive_avg_pool2d(x, bins), atol=1e-6)
     x = torch.relu(torch.randn(2, 4, 12, 16))
     x[:, :, :4] = 0  # ties: all-zero cells keep the first position, as max_unpool2d does
     pooled, indices = F.max_pool2d(x, 2, 2, return_indices=True)

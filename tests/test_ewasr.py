@@ -21,7 +21,7 @@ from wasr.data.synthetic.writers import write_mastr
 from wasr.errors import InputError
 from wasr.inference.export import export_network
 from wasr.models import model_of
-from wasr.models.ewasr import adaptive_average
+from wasr.models.blocks import adaptive_average
 from wasr.training.config import load_config
 from wasr.training.module import parameter_groups
 from wasr.training.plan import plan

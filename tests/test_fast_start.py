@@ -17,7 +17,7 @@ from wasr.data.synthetic import generate_scenes
 from wasr.data.synthetic.writers import write_mastr
 from wasr.imageio import read_mask
 from wasr.inference import backend_cache
-from wasr.inference.detector import Detector, softmax, upsample
+from wasr.inference.detector import Detector, argmax_labels, softmax, upsample
 from wasr.models import Preprocess, get_config
 
 # `wasr ARGS...` in this interpreter, then which of torch and torchvision it imported (its last line).
@@ -60,6 +60,16 @@ def test_upsampling_is_bilinear_with_half_pixel_centres(logit_size, frame_size, 
     assert (got.argmax(1) == want.argmax(1)).mean() >= 0.9999
     probabilities = softmax(got)
     np.testing.assert_allclose(probabilities, torch.softmax(torch.from_numpy(got), 1).numpy(), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("classes", [1, 2, 3, 5])
+def test_the_labels_are_the_argmax_of_the_logits_the_first_class_on_ties(classes):
+    logits = np.random.default_rng(classes).normal(0, 1, (2, classes, 30, 41)).astype(np.float32).round(1)
+    logits[:, :, :4] = 0  # every class equal
+    logits[1, -1, 5:9] = logits[1, 0, 5:9] + 1
+    labels = argmax_labels(logits)
+    assert labels.dtype == np.uint8 and labels.shape == (2, 30, 41)
+    assert np.array_equal(labels, logits.argmax(1)) and not labels[:, :4].any()
 
 
 def test_detect_on_onnxruntime_matches_the_torch_backend_label_for_label(tmp_path):

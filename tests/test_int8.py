@@ -61,6 +61,24 @@ def test_int8_agrees_with_float32_and_keeps_the_first_convolution_and_the_classi
                                       for op in sums for v in op.input_values())
 
 
+def test_int8_ewasr_runs_every_convolution_int8_but_those_kept_float():
+    """eWaSR pools its maps to tokens by matrices of the maps' sizes: folded to constants when converted
+    (``backends.fold_fixed_sizes``), the pooled maps and the convolutions sharing them run int8 (computed at run
+    time, they kept 9 more convolutions float32, benchmarks/README.md); float32 keeps PyTorch's logits and a free
+    batch."""
+    detector = Detector("ewasr_resnet18", backend="openvino-int8", size=SIZE)
+    assert not any(op.get_type_name() == "ShapeOf" for op in detector.network.openvino().get_ordered_ops())
+    runtime = detector.runner().compiled.get_runtime_model().get_ordered_ops()
+    info = [op.get_rt_info() for op in runtime]
+    precisions = [i["runtimePrecision"].astype(str) for i in info if i["layerType"].astype(str) == "Convolution"]
+    kept = float_convolutions(detector.network.int8.model)
+    assert len(kept) == 2 and len(precisions) > 50 and precisions.count("f32") == len(kept)
+    x = detector.preprocess.arrays([next(generate_scenes(9, 1, SIZE)).image])
+    reference, converted = (detector.runner(b)(x)[0] for b in ("torch", "openvino"))
+    assert np.abs(converted - reference).max() / np.abs(reference).max() < 1e-4
+    assert detector.runner("openvino")(np.repeat(x, 2, 0))[0].shape == (2, 3, 24, 32)
+
+
 def first_convolution(detector):
     return next(op.get_friendly_name() for op in detector.network.openvino().get_ordered_ops()
                 if op.get_type_name() == "Convolution")

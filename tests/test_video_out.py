@@ -11,7 +11,7 @@ from wasr.data.frames import Frame
 from wasr.inference.sinks.files import frame_caption
 from wasr.postprocess import postprocess
 from wasr.videoio import H264Writer
-from wasr.viz import OVERLAY_LEGEND, detection_overlay
+from wasr.viz import OVERLAY_LEGEND, WATER_TINT, detection_overlay
 
 CHROMIUM = shutil.which("chromium")
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -79,6 +79,16 @@ def test_an_overlay_carries_a_legend_and_the_frame_time():
     assert frame_caption(Frame("x", 7, 1.25, image)) == "frame 7  1.25 s"
     assert frame_caption(Frame("x", 3, 1766318400.5, image, live=True)) == "frame 3  2025-12-21 12:00:00.500 UTC"
     assert frame_caption(Frame("x", 0, None, image)) == "frame 0"
+
+
+def test_the_overlay_tints_the_water_and_leaves_the_rest_alone():
+    image = np.random.default_rng(4).integers(0, 256, (240, 320, 3), dtype=np.uint8)[:, ::-1]  # every value, any layout
+    labels = np.full((240, 320), 2, np.uint8)
+    labels[120:] = 1
+    out = detection_overlay(image, labels, postprocess(labels))
+    want = (image[125:] * 0.65 + np.array(WATER_TINT) * 0.35).astype(np.uint8)  # below the edge line
+    assert np.array_equal(out[125:], want)
+    assert np.array_equal(out[80:115], image[80:115])  # the sky between the legend and the edge
 
 
 @pytest.mark.slow

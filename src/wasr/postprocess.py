@@ -96,7 +96,10 @@ class Scene:
         """Every column's edge vertex, and the indices of those kept at ``tolerance``."""
         cols = np.nonzero(self.water_edge >= 0)[0]
         sx, sy = self.scale
-        points = [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
+        if (sx, sy) == (1.0, 1.0):  # whole pixels: what rounding each to 0.01 gives, at a fraction of its time
+            points = np.stack([cols, self.water_edge[cols]], 1).astype(float).tolist()
+        else:
+            points = [[round(float(x * sx), 2), round(float(self.water_edge[x] * sy), 2)] for x in cols]
         return points, edge_vertices(points, cols, tolerance)
 
     def to_dict(self, edge_tolerance: float = 0.0) -> dict:

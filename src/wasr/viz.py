@@ -102,9 +102,10 @@ def detection_overlay(image: np.ndarray, labels: np.ndarray, scene, alpha: float
     of these colours in the top left corner and ``caption`` (e.g. the frame's time) in the bottom left."""
     import cv2
 
-    out = image.copy()
     water = scene.water if scene.water.shape == labels.shape else labels == 1
-    out[water] = (out[water] * (1 - alpha) + np.array(WATER_TINT) * alpha).astype(np.uint8)
+    tint = (np.arange(256)[:, None] * (1 - alpha) + np.array(WATER_TINT) * alpha).astype(np.uint8)  # 256 x 3
+    image = np.ascontiguousarray(image)
+    out = cv2.copyTo(cv2.LUT(image, tint.reshape(256, 1, 3)), water.astype(np.uint8), image.copy())  # tinted water
     _draw_edge(out, scene)
     for o in scene.obstacles:
         x, y, w, h = (int(round(v)) for v in o.bbox)

@@ -5,7 +5,7 @@ The cache folder (:func:`.cache.cache_folder`) holds:
 - ``backends/<key digest>.json``: the backend ``auto`` chose and its trials, under a key of
   everything the choice depends on (:func:`choice_key`): the CPU model, its core count, the
   cores this process may use and the thread counts the environment sets (``OMP_NUM_THREADS``
-  and the like: a choice measured on one thread does not stand for four), the device, the installed versions of wasr, torch, onnxruntime and openvino, the backends
+  and the like: a choice measured on one thread does not stand for four), the device, the installed versions of wasr (and of its conversions), torch, onnxruntime and openvino, the backends
   that were candidates, the model, the weights' SHA-256 (``"random"`` for random weights:
   timings do not depend on the values, so one random draw's choice stands for every
   draw's) and the working size.  A file whose key differs (a hash collision, a copied
@@ -52,9 +52,16 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+#: The revision of how networks are converted for OpenVINO and ONNX Runtime (:mod:`.backends`): raised when a
+#: conversion's graph changes, so that conversions and choices kept from before are made again.
+#: 2: the sizes fixed at conversion folded to constants (:func:`.backends.fold_fixed_sizes`).
+CONVERSION = 2
+
+
 def versions() -> dict[str, str | None]:
-    """The installed versions of wasr and its backends' packages (None: not installed), without importing them."""
-    found = {"wasr": __version__}
+    """The installed versions of wasr (with its :data:`CONVERSION`) and its backends' packages (None: not
+    installed), without importing them."""
+    found = {"wasr": __version__, "conversion": str(CONVERSION)}
     for package in PACKAGES:
         try:
             found[package] = metadata.version(package)

@@ -226,6 +226,7 @@ def openvino_model(network, size: tuple[int, int], path: Path | None = None):
     with torch.no_grad(), warnings.catch_warnings():  # the tracer notes the (static) shape checks
         warnings.simplefilter("ignore")
         model = ov.convert_model(traced(net), example_input=example_inputs(net, size), input=shapes)
+    fold_fixed_sizes(model)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_name(f".{path.stem}.tmp-{os.getpid()}.xml")
@@ -238,6 +239,30 @@ def openvino_model(network, size: tuple[int, int], path: Path | None = None):
             temporary.unlink(missing_ok=True)
             temporary.with_suffix(".bin").unlink(missing_ok=True)
     return model
+
+
+def fold_fixed_sizes(model) -> None:
+    """Make constants of what ``model`` computes from its inputs' fixed dimensions (the working height and
+    width; the batch stays free): each size read from a shape, then all that follows from it (eWaSR's and
+    PSPNet's pooling matrices).  Otherwise computed at run time, those matrices keep the int8 model's
+    pooled maps, and every convolution sharing them, in float32 (benchmarks/README.md, int8 eWaSR)."""
+    import openvino as ov
+    from openvino import passes
+
+    for op in model.get_ordered_ops():
+        if op.get_type_name() != "Gather" or op.input_value(0).get_node().get_type_name() != "ShapeOf":
+            continue
+        index, axis = (op.input_value(i).get_node() for i in (1, 2))
+        if index.get_type_name() != "Constant" or axis.get_type_name() != "Constant" or axis.get_data().any():
+            continue
+        shape = op.input_value(0).get_node().input_value(0).get_partial_shape()
+        dims = [shape[int(i)] for i in index.get_data().ravel()]
+        if all(d.is_static for d in dims):
+            sizes = np.array([d.get_length() for d in dims], op.get_output_element_type(0).to_dtype())
+            op.output(0).replace(ov.op.Constant(sizes.reshape(index.get_data().shape)).output(0))
+    manager = passes.Manager()
+    manager.register_pass(passes.ConstantFolding())
+    manager.run_passes(model)
 
 
 class OpenVINOBackend:

@@ -1,4 +1,5 @@
-"""Building blocks of WaSR (attention refinement, feature fusion, ASPPv2), shared with the baselines.
+"""Building blocks of WaSR (attention refinement, feature fusion, ASPPv2) and eWaSR and PSPNet's adaptive
+average pooling, shared with the baselines.
 
 Attribute names (``conv1``, ``bn1``, ``convs``...) are those of the published
 PyTorch WaSR, so state dicts load without key mapping.
@@ -11,6 +12,28 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+
+def _bin_weights(length, bins: int, like: torch.Tensor) -> torch.Tensor:
+    """``bins`` x ``length``: row i averages the elements of adaptive average pooling's bin i (floor(i L/b) to
+    ceil((i+1) L/b)).  Made of comparisons multiplied (not and-ed), which a converter that knows the size
+    folds to a constant (OpenVINO: then int8 reaches the layers that share the pooled map)."""
+    i = torch.arange(bins, device=like.device)
+    start = torch.div(i * length, bins, rounding_mode="floor")
+    end = torch.div((i + 1) * length + bins - 1, bins, rounding_mode="floor")
+    j = torch.arange(length, device=like.device)
+    inside = (j[None, :] >= start[:, None]).to(like.dtype) * (j[None, :] < end[:, None]).to(like.dtype)
+    return inside / (end - start)[:, None].to(like.dtype)
+
+
+def adaptive_average(x: torch.Tensor, height, width) -> torch.Tensor:
+    """``F.adaptive_avg_pool2d(x, (height, width))`` as two averaging matrices (the same bins).
+
+    The ONNX exporter refuses adaptive pooling whose output size does not divide its input
+    size (the stride-8 map of 512x384, 64x48, for 3 and 6 bins); matrix products export at
+    any size, and with the sizes traced, dynamic ones too.
+    """
+    return _bin_weights(x.shape[-2], height, x) @ x @ _bin_weights(x.shape[-1], width, x).transpose(0, 1)
 
 
 def _with_running_stats(bn: nn.BatchNorm2d, x: torch.Tensor) -> bool:

@@ -22,33 +22,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .blocks import adaptive_average
 from .card import ModelCard
 from .encoders import ResNetEncoder
 from .metaformer import metaformer_stack
 from .wasr import WaSR
 
 FEATURES = ("out", "aux", "skip2", "skip1")  # layer4, layer3, layer2, layer1: the published order of the tokens
-
-
-def _pooling_matrix(size: int, bins, like: torch.Tensor) -> torch.Tensor:
-    """``bins`` x ``size``: row i averages the elements of adaptive average pooling's bin i."""
-    i = torch.arange(bins, device=like.device)
-    start = torch.div(i * size, bins, rounding_mode="floor")
-    end = torch.div((i + 1) * size + bins - 1, bins, rounding_mode="floor")
-    j = torch.arange(size, device=like.device)
-    inside = (j[None, :] >= start[:, None]) & (j[None, :] < end[:, None])
-    return inside.to(like.dtype) / (end - start)[:, None].to(like.dtype)
-
-
-def adaptive_average(x: torch.Tensor, height, width) -> torch.Tensor:
-    """``F.adaptive_avg_pool2d(x, (height, width))`` as two averaging matrices (the same bins).
-
-    The ONNX exporter refuses adaptive pooling whose output size does not divide its input
-    size; matrix products export at any size, and with the sizes traced, dynamic ones too.
-    """
-    rows = _pooling_matrix(x.shape[2], height, x)
-    cols = _pooling_matrix(x.shape[3], width, x)
-    return rows @ x @ cols.transpose(0, 1)
 
 
 def resize(x: torch.Tensor, like: torch.Tensor, mode: str) -> torch.Tensor:

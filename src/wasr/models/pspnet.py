@@ -15,33 +15,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from .baseline import Baseline, conv_bn_relu
-from .blocks import PooledBatchNorm2d
+from .blocks import PooledBatchNorm2d, adaptive_average
 from .card import ModelCard
 from .encoders import ResNetEncoder
 
 BINS = (1, 2, 3, 6)
 WIDTH = 512
-
-
-def _bin_weights(length: int, bins: int, like: torch.Tensor) -> torch.Tensor:
-    """bins x length averaging weights of adaptive pooling (bin i spans floor(i L/b) to ceil((i+1) L/b))."""
-    i = torch.arange(bins, device=like.device)
-    start = torch.div(i * length, bins, rounding_mode="floor")
-    end = torch.div((i + 1) * length + bins - 1, bins, rounding_mode="floor")
-    position = torch.arange(length, device=like.device)
-    inside = ((position >= start[:, None]) & (position < end[:, None])).to(like.dtype)
-    return inside / inside.sum(1, keepdim=True)
-
-
-def adaptive_average(x: torch.Tensor, bins: int) -> torch.Tensor:
-    """``F.adaptive_avg_pool2d(x, bins)`` as two matrix products, which export to ONNX at any size.
-
-    (The ONNX exporter refuses adaptive pooling whose bins do not divide the input, as the
-    stride-8 map of 512x384, 64x48, does for 3 and 6 bins.)
-    """
-    rows = _bin_weights(x.shape[-2], bins, x)
-    cols = _bin_weights(x.shape[-1], bins, x)
-    return rows @ x @ cols.transpose(0, 1)
 
 
 class PyramidPooling(nn.Module):
@@ -60,7 +39,7 @@ class PyramidPooling(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         size = x.shape[-2:]
-        pooled = [F.interpolate(stage(adaptive_average(x, b)), size=size, mode="bilinear", align_corners=True)
+        pooled = [F.interpolate(stage(adaptive_average(x, b, b)), size=size, mode="bilinear", align_corners=True)
                   for b, stage in zip(self.bins, self.stages)]
         return torch.cat([x, *pooled], dim=1)
 
