@@ -10,7 +10,7 @@ import numpy as np
 
 from ...geometry import horizon_mask
 from ...masks import largest_component, top_rows
-from .render import OBSTACLE, SKY, WATER, Canvas, paint_foam, paint_haze, paint_shore, paint_sky, paint_things, paint_water
+from .render import OBSTACLE, WATER, Canvas, paint_foam, paint_haze, paint_shore, paint_sky, paint_things, paint_water
 from .world import World, make_world
 
 IGNORE = 4  # MaSTr1325's "unknown", on a thin band at class boundaries
@@ -161,8 +161,6 @@ def _camera(world: World, image: np.ndarray, rng: np.random.Generator) -> np.nda
 
 def render_frame(world: World, t: float, rng: np.random.Generator, name: str = "", index: int = 0) -> SyntheticFrame:
     """Paint ``world`` at time ``t`` seconds; ``rng`` draws only the frame's IMU and sensor noise."""
-    import cv2
-
     roll, pitch = world.angles(t)
     yaw = world.yaw_rate * t
     canvas = Canvas(world, roll, pitch, yaw)
